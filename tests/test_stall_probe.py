@@ -1,32 +1,66 @@
-"""The bench's machine-stall probe sees a real pause of its process (SIGSTOP for 150 ms)."""
-import json
+"""The bench's machine-stall probes (one pinned process per CPU) see a real pause (SIGSTOP for
+150 ms) of the CPU whose probe stopped, and misses line up with the gaps."""
+import os
 import signal
 import subprocess
 import sys
 import time
 
-CHILD = ("import json, time\n"
-         "from twip_bringup.graph_bench import StallProbe\n"
-         "with StallProbe(period_s=0.005, threshold_s=0.03) as p:\n"
-         "    print('ready', flush=True)\n"
-         "    time.sleep(1.0)\n"
-         "print(json.dumps(p.summary()), flush=True)\n")
+
+def _probe_pid(probe, cpu):
+    return probe.procs[cpu].pid
 
 
-def test_stall_probe_reports_a_pause_of_the_whole_process():
-    p = subprocess.Popen([sys.executable, "-c", CHILD], stdout=subprocess.PIPE, text=True)
-    try:
-        assert p.stdout.readline().strip() == "ready"
+def test_stall_probe_reports_a_pause_of_one_cpu_with_its_steal():
+    """A probe per CPU: stopping the CPU-1 probe for 150 ms is a gap on CPU 1 only."""
+    from twip_bringup.stall_probe import StallProbe
+    cpus = sorted(os.sched_getaffinity(0))
+    with StallProbe(period_s=0.005, threshold_s=0.03, cpus=cpus) as p:
+        assert set(p.procs) == set(cpus)
+        for c, proc in p.procs.items():  # each child pinned to its CPU
+            assert os.sched_getaffinity(proc.pid) == {c}
         time.sleep(0.2)
-        p.send_signal(signal.SIGSTOP)
+        stopped = cpus[-1]
+        os.kill(_probe_pid(p, stopped), signal.SIGSTOP)
         time.sleep(0.15)
-        p.send_signal(signal.SIGCONT)
-        out = json.loads(p.stdout.readline())
+        os.kill(_probe_pid(p, stopped), signal.SIGCONT)
+        time.sleep(0.05)
+    out = p.summary()
+    assert out["threshold_ms"] == 30.0 and out["cpus"] == cpus and len(out["nice"]) == 1
+    worst = out["per_cpu"][str(stopped)]
+    assert worst["count"] >= 1 and worst["worst_ms"] >= 140.0, out
+    # the gap is in the merged list too, as (end monotonic s, length s)
+    assert any(g >= 0.14 and end <= time.monotonic() for end, g in p.gaps)
+    # steal is a number (s) or None where /proc/stat has no steal column, never garbage
+    for end, gap, steal in p.by_cpu[stopped]:
+        assert steal is None or steal >= 0.0
+
+
+def test_stall_probe_children_exit_when_the_parent_does():
+    """A killed bench leaves no probe behind: the children stop on their stdin's EOF."""
+    code = ("import sys, time\n"
+            "from twip_bringup.stall_probe import StallProbe\n"
+            "p = StallProbe(cpus=[0]).__enter__()\n"
+            "print(p.procs[0].pid, flush=True)\n"
+            "time.sleep(60)\n")
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(parent.stdout.readline())
     finally:
-        p.kill() if p.poll() is None else None
-        p.wait(timeout=10)
-    assert out["count"] >= 1 and out["worst_ms"] >= 140.0, out
-    assert out["threshold_ms"] == 30.0
+        parent.kill()
+        parent.wait(timeout=10)
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and _alive(child):
+        time.sleep(0.05)
+    assert not _alive(child), f"probe {child} outlived its parent"
+
+
+def _alive(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(") ")[1][0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def test_misses_are_attributed_to_the_probe_gaps_that_overlap_them():

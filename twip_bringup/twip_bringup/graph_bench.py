@@ -15,45 +15,11 @@ import time
 from typing import Optional
 
 from twip_bringup import launcher as L
+from twip_bringup.stall_probe import StallProbe
 
 
 def _quiet(line: str) -> None:
     pass
-
-
-class StallProbe:
-    """A thread that sleeps ``period_s`` again and again and keeps every oversleep longer than
-    ``threshold_s``: when it stalls too, the machine paused every process (a VM's host, not the
-    graph), which is how realtime misses are told apart from the graph's own latency."""
-
-    def __init__(self, period_s: float = 0.005, threshold_s: float = 0.03):
-        import threading
-        self.period, self.threshold = period_s, threshold_s
-        self.gaps: list = []  # (monotonic time, gap s)
-        self._stop = threading.Event()
-        self._th = threading.Thread(target=self._run, daemon=True, name="stall-probe")
-
-    def _run(self) -> None:
-        last = time.monotonic()
-        while not self._stop.wait(self.period):
-            now = time.monotonic()
-            if now - last > self.threshold:
-                self.gaps.append((now, now - last))
-            last = now
-
-    def __enter__(self):
-        self._th.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._th.join(timeout=1.0)
-        return False
-
-    def summary(self) -> dict:
-        g = [x[1] for x in self.gaps]
-        return {"count": len(g), "worst_ms": round(1e3 * max(g), 1) if g else 0.0,
-                "threshold_ms": round(1e3 * self.threshold, 1)}
 
 
 def attribute_misses(sent_s, fresh, gaps, period_s: float, margin_s: Optional[float] = None,
@@ -62,8 +28,8 @@ def attribute_misses(sent_s, fresh, gaps, period_s: float, margin_s: Optional[fl
 
     ``sent_s``: per sample, when it left plant_sim (CLOCK_MONOTONIC, the run record's
     ``sent_wall_s``); ``fresh``: 1 where its own command was applied, 0 for a miss
-    (``cmd_fresh``); ``gaps``: StallProbe.gaps, (end, length) on the same clock. Sample k's
-    command is due one period after it left; a miss is *in a stall* when a probe gap overlaps
+    (``cmd_fresh``); ``gaps``: stall_probe.StallProbe.gaps, (end, length) on the same clock.
+    Sample k's command is due one period after it left; a miss is *in a stall* when a probe gap overlaps
     [sent_k - margin, sent_k + period + margin] (margin default one period: the samples rushed
     out right after a pause are due at once). Misses the probe cannot explain (including those
     of pauses shorter than its threshold) count as outside: the graph's own.

@@ -311,7 +311,8 @@ def soak(duration_s: float, seed: int = 0, progress: Callable[[str], None] = pri
     if hands.error:
         raise RuntimeError(f"soak: hands publisher failed: {hands.error}") from hands.error
     t_wall0 = time.monotonic()
-    from twip_bringup.graph_bench import StallProbe, attribute_misses
+    from twip_bringup.graph_bench import attribute_misses
+    from twip_bringup.stall_probe import StallProbe
     try:
         with StallProbe() as probe:
             res = L.run_graph(SCENARIO, MODE, seed=seed, run_dir=run_dir, record_bag=True,
@@ -338,7 +339,7 @@ def soak(duration_s: float, seed: int = 0, progress: Callable[[str], None] = pri
         "duration_s": float(duration_s), "seed": int(seed),
         "samples": int(info["samples"]), "dt": float(info["dt"]),
         "missed_deadlines": int(info["missed_deadlines"]),
-        "machine_stalls": probe.summary(),  # graph_bench.StallProbe: pauses of the machine
+        "machine_stalls": probe.summary(),  # stall_probe.StallProbe: pauses of each CPU
         "missed_attribution": attribute_misses(r["sent_wall_s"], r["cmd_fresh"], probe.gaps,
                                                info["dt"]),
         "latency_ms": info.get("latency_ms"),
