@@ -340,6 +340,7 @@ def soak(duration_s: float, seed: int = 0, progress: Callable[[str], None] = pri
         "samples": int(info["samples"]), "dt": float(info["dt"]),
         "missed_deadlines": int(info["missed_deadlines"]),
         "machine_stalls": probe.summary(),  # stall_probe.StallProbe: pauses of each CPU
+        "machine_stall_gaps": probe.listing(float(r["sent_wall_s"][0])) if psi.size else [],
         "missed_attribution": attribute_misses(r["sent_wall_s"], r["cmd_fresh"], probe.gaps,
                                                info["dt"]),
         "latency_ms": info.get("latency_ms"),

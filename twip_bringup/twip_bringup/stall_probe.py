@@ -134,3 +134,9 @@ class StallProbe:
         return {"count": len(g), "worst_ms": round(1e3 * max(g), 1) if g else 0.0,
                 "threshold_ms": round(1e3 * self.threshold, 1), "cpus": self.cpus,
                 "nice": sorted(set(self.nice.values())), "per_cpu": per}
+
+    def listing(self, t0: float) -> list:
+        """Every gap as [end s after ``t0`` (monotonic), length ms, cpu, steal ms or None]."""
+        return sorted([round(end - t0, 3), round(1e3 * gap, 1), c,
+                       None if st is None else round(1e3 * st, 1)]
+                      for c, g in self.by_cpu.items() for end, gap, st in g)
