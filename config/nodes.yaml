@@ -33,4 +33,4 @@ plant_sim:
     ready_timeout: 60.0
     min_subscribers: 1
     record_path: ""
-    wait_for: "imu_driver,encoder_driver,force_driver,handrail_intent,cascade,steering,mixer"
+    wait_for: "imu_driver,encoder_driver,force_driver,handrail_intent,cascade,steering,mixer,safety_supervisor"

@@ -90,7 +90,8 @@ def test_a_recorded_node_is_ready_only_once_the_recorder_has_matched_it(ros, tmp
         assert _spin_until(ex, talker.ready, 30.0), talker.unrecorded()
         names = {i.node_name for i in
                  talker.get_subscriptions_info_by_topic(contract.topic("safety_state").name)}
-        assert names == {"recorder", "readiness_listener"}
+        # both matched (a subset: a node of another test still in the domain may be there too)
+        assert {"recorder", "readiness_listener"} <= names, names
     finally:
         out = stop(rec)
     assert "recording 2 topics" in out, out

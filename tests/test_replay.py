@@ -60,7 +60,11 @@ def test_replay_receive_timing(bag):
         [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rec]
     want = (np.array([t for t, _ in rec]) - rec[0][0]) / 1.5
     have = np.array([it["recv"] for it in left]) - left[0]["recv"]
-    err_ms = np.abs(have - want) / 1e6
+    # the timeline up to one constant offset (the median): a subscriber whose side of the
+    # DDS match completes late gets the first messages in one burst (none lost, see
+    # cmd_replay._late_match_depth); that must not shift every later message's error
+    err = have - want
+    err_ms = np.abs(err - np.median(err)) / 1e6
     assert np.percentile(err_ms, 95) < 25.0, np.percentile(err_ms, 95)
 
 

@@ -118,3 +118,26 @@ def test_hands_enter_the_fsr_and_push_the_body(env):
     assert t.dphi < 0.0  # F_l > F_r twists it clockwise (Eq. 33 sign)
     with pytest.raises(SimConfigError, match="not all finite"):
         pl.set_inputs(float("nan"), 0.0)
+
+
+@pytest.mark.parametrize("psi0_deg,bp_deg", [(20.0, 0.0), (-20.0, 1.0), (30.0, -2.0)])
+def test_a_fallen_body_rests_on_the_floor(env, psi0_deg, bp_deg):
+    """Motors off from a tilt: the body falls and lies at +-floor_contact_deg (body pitch, with
+    the balance point offset), at rest, instead of swinging through the floor."""
+    floor = 80.0
+    pl = make(env, sim={"floor_contact_deg": floor}, psi0_deg=psi0_deg,
+              balance_point_deg=bp_deg, noise=False)
+    side = math.copysign(1.0, psi0_deg)
+    seen = []
+    for _ in range(120):  # 3 s: it falls within ~1 s
+        pl.apply_and_advance(0.0, 0.0)
+        seen.append(math.degrees(pl.truth().psi))
+    assert side * max(seen, key=lambda a: side * a) == pytest.approx(floor, abs=1e-9)
+    assert all(abs(a) <= floor + 1e-9 for a in seen)
+    assert math.degrees(pl.truth().psi) == pytest.approx(side * floor, abs=1e-9)
+    assert pl.truth().dpsi == 0.0
+
+
+def test_floor_contact_angle_is_checked(env):
+    with pytest.raises(SimConfigError, match="floor_contact_deg=0.0"):
+        make(env, sim={"floor_contact_deg": 0.0})

@@ -17,6 +17,8 @@ import sys
 import time
 
 MATCH_SETTLE_S = 0.25  # after our side matched, before the first message (see run())
+#: history kept per reliable topic for a subscriber that matches us late (see _late_match_depth)
+LATE_MATCH_DEPTH_MAX = 1000
 
 
 def message_time(msg) -> int:
@@ -88,6 +90,26 @@ def _qos(name: str, channel):
         else DurabilityPolicy.VOLATILE)
 
 
+def _late_match_depth(qos, n_messages: int):
+    """The QoS with a writer history deep enough that a late-matching reliable subscriber
+    loses nothing.
+
+    DDS matching is not symmetric: a subscriber may learn of our writer hundreds of ms after we
+    learnt of it (longer under load, up to a participant announcement period when its first
+    announcements were missed). Until then it drops what it gets; the reliable protocol resends
+    what is still in the writer's history once it matches, but a KEEP_LAST history of the
+    contract's depth (10) has by then overwritten the first messages. A deeper history (only
+    this publisher's: depth is not part of QoS matching) keeps them; they then arrive late, in
+    one burst, and the rest on time. Bounded, so a long bag does not reserve a huge history."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    if qos.reliability != ReliabilityPolicy.RELIABLE:
+        return qos  # best effort: nothing is resent anyway
+    deep = QoSProfile(history=qos.history, depth=max(qos.depth,
+                                                     min(n_messages, LATE_MATCH_DEPTH_MAX)),
+                      reliability=qos.reliability, durability=qos.durability)
+    return deep
+
+
 def _stamped(reader, names):
     """(message, stamp ns) pairs for --timing stamp; None (reported) if some message cannot be
     decoded: replaying the rest would silently leave it out."""
@@ -136,7 +158,9 @@ def run(args) -> int:
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("replay")
     channels = {c.topic: c for c in r.channels.values()}
-    pubs = {n: node.create_publisher(msg_class(r.topics[n]), n, _qos(n, channels[n]))
+    per_topic = {n: sum(1 for bm, _ in pairs if bm.topic == n) for n in names}
+    pubs = {n: node.create_publisher(msg_class(r.topics[n]), n,
+                                     _late_match_depth(_qos(n, channels[n]), per_topic[n]))
             for n in names}
     try:
         if args.wait_for_subscribers > 0:

@@ -10,7 +10,8 @@ import yaml
 from twip_msgs_py.config_check import check_keys
 
 SIM_KEYS = ("params", "integration_rate_hz", "actuation_delay_s", "motor_voltage_limit_v",
-            "balance_point_deg", "noise", "hand_push_fraction", "imu", "fsr")
+            "balance_point_deg", "noise", "hand_push_fraction", "floor_contact_deg", "imu",
+            "fsr")
 
 
 SIGNED = {"balance_point_deg"}

@@ -3,7 +3,9 @@
 Why compiled: a 15 s scenario is 15000 RK4 steps at 1 kHz; the numpy model costs tens of
 microseconds per call on one plant, the compiled twin well under one. The equations are
 ``twip_sim.model.Model.deriv`` term by term, on the coefficients that Model precomputes
-(``coefficients``); tests/test_sim_plant.py checks the twin against Model.deriv.
+(``coefficients``); tests/test_sim_plant.py checks the twin against Model.deriv. The floor
+contact (``_floor``) is a constraint on the state after each substep, not part of the
+equations of motion.
 """
 from __future__ import annotations
 
@@ -77,7 +79,22 @@ def _rk4(x, c, vl, vr, fp, ty, fe, he, h, k1, k2, k3, k4, tmp):
 
 
 @njit(cache=True, inline="always")
-def _advance_one(x, c, u0l, u0r, u1l, u1r, fp, ty, fe, he, h, n_sub, t_switch, snap_at, snap):
+def _floor(x, lo, hi):
+    """Floor contact: the body rests where its frame meets the floor (pitch state in [lo, hi]);
+    an inelastic stop, the pitch rate into the floor is lost and the wheels roll on."""
+    if x[1] > hi:
+        x[1] = hi
+        if x[4] > 0.0:
+            x[4] = 0.0
+    elif x[1] < lo:
+        x[1] = lo
+        if x[4] < 0.0:
+            x[4] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _advance_one(x, c, u0l, u0r, u1l, u1r, fp, ty, fe, he, lo, hi, h, n_sub, t_switch, snap_at,
+                 snap):
     k1, k2, k3, k4, tmp = np.empty(10), np.empty(10), np.empty(10), np.empty(10), np.empty(10)
     if snap_at == 0:
         for j in range(10):
@@ -92,29 +109,31 @@ def _advance_one(x, c, u0l, u0r, u1l, u1r, fp, ty, fe, he, h, n_sub, t_switch, s
         else:  # the command changes inside this substep: split it there
             _rk4(x, c, u0l, u0r, fp, ty, fe, he, t_switch - t0, k1, k2, k3, k4, tmp)
             _rk4(x, c, u1l, u1r, fp, ty, fe, he, t1 - t_switch, k1, k2, k3, k4, tmp)
+        _floor(x, lo, hi)
         if s + 1 == snap_at:
             for j in range(10):
                 snap[j] = x[j]
 
 
 @njit(cache=True)
-def advance(X, C, IN, h, n_sub, t_switch, snap_at, SNAP):
+def advance(X, C, IN, LIM, h, n_sub, t_switch, snap_at, SNAP):
     """Integrate every plant i over one control period of n_sub RK4 steps of h seconds.
 
     IN[i] = (u0_l, u0_r, u1_l, u1_r, f_push, t_yaw, f_ext, h_ext): the previous command u0 holds
     until t_switch (s after the period start), u1 after it; forces are held over the period.
+    LIM[i] = (lo, hi): the pitch states at which the body lies on the floor (``_floor``).
     SNAP[i] receives the state after substep ``snap_at`` (0 = at the start; -1 = none).
     """
     for i in range(X.shape[0]):
         u = IN[i]
-        _advance_one(X[i], C[i], u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], h, n_sub,
-                     t_switch, snap_at, SNAP[i])
+        _advance_one(X[i], C[i], u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], LIM[i, 0],
+                     LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i])
 
 
 @njit(cache=True, parallel=True)
-def advance_parallel(X, C, IN, h, n_sub, t_switch, snap_at, SNAP):
+def advance_parallel(X, C, IN, LIM, h, n_sub, t_switch, snap_at, SNAP):
     """``advance`` with the plants spread over the CPU cores (large batches: the sweep)."""
     for i in prange(X.shape[0]):
         u = IN[i]
-        _advance_one(X[i], C[i], u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], h, n_sub,
-                     t_switch, snap_at, SNAP[i])
+        _advance_one(X[i], C[i], u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], LIM[i, 0],
+                     LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i])

@@ -92,6 +92,11 @@ class PlantSimCore:
             raise SimConfigError(f"plant_sim.actuation_delay_s={self.delay}: longer than one "
                                  f"control period ({self.dt} s)")
         self.v_max = sim_cfg["motor_voltage_limit_v"]
+        floor = sim_cfg["floor_contact_deg"]
+        if not 0.0 < floor <= 180.0:
+            raise SimConfigError(f"plant_sim.floor_contact_deg={floor}: the body pitch at which "
+                                 "the frame meets the floor must be in (0, 180] deg")
+        self.floor = math.radians(floor)
         self.push_fraction = sim_cfg["hand_push_fraction"]
         bp = sim_cfg["balance_point_deg"] if balance_point_deg is None else balance_point_deg
         self.delta = np.broadcast_to(np.radians(np.asarray(bp, float)), (self.n,)).copy()
@@ -112,11 +117,15 @@ class PlantSimCore:
         done at the first apply_and_advance it delayed sample 1 of a realtime run by tens of
         ms. Runs one substep on copies; the plant's state is untouched."""
         kern = advance_parallel if self.parallel else advance
-        kern(self.X.copy(), self.C, self._in.copy(), self.h, 1, 0.0, -1, self._nosnap.copy())
+        kern(self.X.copy(), self.C, self._in.copy(), self.lim, self.h, 1, 0.0, -1,
+             self._nosnap.copy())
 
     def reset(self) -> None:
         self.X = np.zeros((self.n, M.N_STATES))
         self.X[:, M.PSI] = self.psi0 - self.delta
+        # the floor is met at the body's (IMU's) pitch +-floor: state pitch = body pitch - delta
+        self.lim = np.ascontiguousarray(np.stack([-self.floor - self.delta,
+                                                  self.floor - self.delta], axis=1))
         self.noise = NoiseStream(self.seed)
         self.snap = self.X.copy()
         self._nosnap = self.X.copy()
@@ -245,7 +254,7 @@ class PlantSimCore:
         else:
             snap = self._nosnap
         kern = advance_parallel if self.parallel else advance
-        kern(self.X, self.C, IN, self.h, self.n_sub, self.delay, snap_at, snap)
+        kern(self.X, self.C, IN, self.lim, self.h, self.n_sub, self.delay, snap_at, snap)
         self._x1 = None
         self.k += 1
         if self.batch is None:

@@ -40,7 +40,7 @@ from twip_msgs_py import convert as cv
 from twip_msgs_py.node_tools import ParamSpec, ShellNode, build_core, declare_tree, run_node
 
 GRAPH_NODES = ("imu_driver", "encoder_driver", "force_driver", "handrail_intent", "cascade",
-               "steering", "mixer")
+               "steering", "mixer", "safety_supervisor")
 MODES = ("lockstep", "realtime")
 INTERACTIVE = "interactive"
 
