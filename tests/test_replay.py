@@ -84,3 +84,20 @@ def test_replay_rejects_unknown_topic(bag):
     out = subprocess.run([PY, "-m", "twip_bringup.cli", "replay", str(bag), "--topics",
                           "/nope"], capture_output=True, text=True, timeout=30)
     assert out.returncode == 2 and "'/nope' is not in the bag" in out.stderr
+
+
+def test_replay_writer_history_covers_a_late_match():
+    """Reliable topics get a writer history of up to LATE_MATCH_DEPTH_MAX messages (so a
+    subscriber whose side of the match completes late loses none); best effort is unchanged."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from twip_bringup.cmd_replay import LATE_MATCH_DEPTH_MAX, _late_match_depth
+    rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    assert _late_match_depth(rel, 400).depth == 400
+    assert _late_match_depth(rel, 3).depth == 10  # never below the contract's depth
+    assert _late_match_depth(rel, 10**6).depth == LATE_MATCH_DEPTH_MAX
+    deep = _late_match_depth(rel, 400)
+    assert (deep.reliability, deep.durability, deep.history) == \
+        (rel.reliability, rel.durability, rel.history)
+    be = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+    assert _late_match_depth(be, 400).depth == 5
