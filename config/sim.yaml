@@ -14,8 +14,9 @@ plant_sim:
                                    # horizontally (docs/simulation.md, "User's hands"): a walking
                                    # user moves with the robot; > ~0.1 cannot be held within the
                                    # 3 deg psi_ref limit (moment balance about the contact point)
-    floor_contact_deg: 90.0        # body pitch at which the fallen frame rests on the floor
-                                   # (assumption: the mast lies flat; an inelastic stop there)
+    floor_contact_deg: 80.0        # body pitch at which the fallen frame rests on the floor
+                                   # (assumption: the handrail frame meets the floor before the
+                                   # mast lies flat; < 90, where the IMU's Euler yaw is undefined)
     imu:                           # Bosch BNO055 (ref. [33])
       output_rate_hz: 100.0        # fusion output data rate (NDOF mode)
       angle_lsb_deg: 0.0625        # Euler output 1/16 deg per LSB

@@ -269,11 +269,11 @@ def test_imu_dropout_turns_the_motors_off_within_three_control_periods(tmp_path)
     # controllers run again once the IMU is back at t1, the mixer keeps the motors off
     stop = [x for x in trans if x[2] == "protective_stop"]
     assert stop and "stale IMU" in stop[0][3] and stop[0][0] <= t0 + 3 * DT + 1e-9, trans
-    # the cascade computes again (until the robot has fallen far: then it has no output)
-    assert np.all(np.isfinite(rec["psi_ref"][(t > t1 + 0.05) & (t <= 2.5)]))
+    assert np.all(np.isfinite(rec["psi_ref"][t > t1 + 0.05]))  # the cascade computes again
     # with the motors off the robot falls and then lies on the floor (plant_sim's floor
     # contact, config/sim.yaml floor_contact_deg), not swinging through it
-    floor = 90.0
+    from twip_sim._cfg import load_sim_config
+    floor = load_sim_config()["floor_contact_deg"]
     psi = np.degrees(rec["psi"])
     assert np.max(np.abs(psi)) <= floor + 1e-6, np.max(np.abs(psi))
     assert abs(psi[-1]) == pytest.approx(floor, abs=1e-6), psi[-20:]

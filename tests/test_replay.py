@@ -89,7 +89,7 @@ def test_replay_rejects_unknown_topic(bag):
 def test_replay_writer_history_covers_a_late_match():
     """Reliable topics get a writer history of up to LATE_MATCH_DEPTH_MAX messages (so a
     subscriber whose side of the match completes late loses none); best effort is unchanged."""
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     from twip_bringup.cmd_replay import LATE_MATCH_DEPTH_MAX, _late_match_depth
     rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -101,3 +101,7 @@ def test_replay_writer_history_covers_a_late_match():
         (rel.reliability, rel.durability, rel.history)
     be = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
     assert _late_match_depth(be, 400).depth == 5
+    # transient local: the depth is what a late joiner gets (the last value), kept
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    assert _late_match_depth(latched, 400).depth == 1

@@ -122,9 +122,10 @@ def test_hands_enter_the_fsr_and_push_the_body(env):
 
 @pytest.mark.parametrize("psi0_deg,bp_deg", [(20.0, 0.0), (-20.0, 1.0), (30.0, -2.0)])
 def test_a_fallen_body_rests_on_the_floor(env, psi0_deg, bp_deg):
-    """Motors off from a tilt: the body falls and lies at +-floor_contact_deg (body pitch, with
-    the balance point offset), at rest, instead of swinging through the floor."""
-    floor = 80.0
+    """Motors off (0 V) from a tilt: the body falls and lies at +-floor_contact_deg (body pitch,
+    with the balance point offset) instead of swinging through the floor, and the robot comes
+    to rest there: gravity, held by the floor, no longer drives the wheels."""
+    floor = 70.0
     pl = make(env, sim={"floor_contact_deg": floor}, psi0_deg=psi0_deg,
               balance_point_deg=bp_deg, noise=False)
     side = math.copysign(1.0, psi0_deg)
@@ -136,8 +137,16 @@ def test_a_fallen_body_rests_on_the_floor(env, psi0_deg, bp_deg):
     assert all(abs(a) <= floor + 1e-9 for a in seen)
     assert math.degrees(pl.truth().psi) == pytest.approx(side * floor, abs=1e-9)
     assert pl.truth().dpsi == 0.0
+    s3 = pl.truth().s
+    for _ in range(80):  # 2 s more on the floor: still (was 0.06 m/s for ever, with a bare clamp)
+        pl.apply_and_advance(0.0, 0.0)
+    assert abs(pl.truth().v) < 1e-5 and abs(pl.truth().s - s3) < 1e-4, (pl.truth().v,
+                                                                         pl.truth().s - s3)
 
 
 def test_floor_contact_angle_is_checked(env):
-    with pytest.raises(SimConfigError, match="floor_contact_deg=0.0"):
-        make(env, sim={"floor_contact_deg": 0.0})
+    for bad in (0.0, 90.0):  # 90: the IMU's Euler yaw is undefined there
+        with pytest.raises(SimConfigError, match=f"floor_contact_deg={bad}"):
+            make(env, sim={"floor_contact_deg": bad})
+    with pytest.raises(SimConfigError, match="psi0_deg=85.0"):
+        make(env, psi0_deg=85.0)  # a start beyond the floor (default 80 deg)

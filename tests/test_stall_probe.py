@@ -29,6 +29,8 @@ def test_stall_probe_reports_a_pause_of_one_cpu_with_its_steal():
     assert out["threshold_ms"] == 30.0 and out["cpus"] == cpus and len(out["nice"]) == 1
     worst = out["per_cpu"][str(stopped)]
     assert worst["count"] >= 1 and worst["worst_ms"] >= 140.0, out
+    for c in cpus[:-1]:  # the other CPUs' probes ran on
+        assert out["per_cpu"][str(c)]["worst_ms"] < 140.0, out
     # the gap is in the merged list too, as (end monotonic s, length s)
     assert any(g >= 0.14 and end <= time.monotonic() for end, g in p.gaps)
     # steal is a number (s) or None where /proc/stat has no steal column, never garbage
@@ -44,15 +46,21 @@ def test_stall_probe_children_exit_when_the_parent_does():
             "print(p.procs[0].pid, flush=True)\n"
             "time.sleep(60)\n")
     parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    child = None
     try:
         child = int(parent.stdout.readline())
-    finally:
         parent.kill()
         parent.wait(timeout=10)
-    deadline = time.monotonic() + 5.0
-    while time.monotonic() < deadline and _alive(child):
-        time.sleep(0.05)
-    assert not _alive(child), f"probe {child} outlived its parent"
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and _alive(child):
+            time.sleep(0.05)
+        assert not _alive(child), f"probe {child} outlived its parent"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait(timeout=10)
+        if child is not None and _alive(child):
+            os.kill(child, signal.SIGKILL)
 
 
 def _alive(pid):

@@ -13,6 +13,7 @@ first (see ``twip bag reindex``).
 """
 from __future__ import annotations
 
+import collections
 import sys
 import time
 
@@ -101,9 +102,11 @@ def _late_match_depth(qos, n_messages: int):
     contract's depth (10) has by then overwritten the first messages. A deeper history (only
     this publisher's: depth is not part of QoS matching) keeps them; they then arrive late, in
     one burst, and the rest on time. Bounded, so a long bag does not reserve a huge history."""
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     if qos.reliability != ReliabilityPolicy.RELIABLE:
         return qos  # best effort: nothing is resent anyway
+    if qos.durability != DurabilityPolicy.VOLATILE:
+        return qos  # transient local: the depth is what a late joiner gets (the last value)
     deep = QoSProfile(history=qos.history, depth=max(qos.depth,
                                                      min(n_messages, LATE_MATCH_DEPTH_MAX)),
                       reliability=qos.reliability, durability=qos.durability)
@@ -158,7 +161,7 @@ def run(args) -> int:
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("replay")
     channels = {c.topic: c for c in r.channels.values()}
-    per_topic = {n: sum(1 for bm, _ in pairs if bm.topic == n) for n in names}
+    per_topic = collections.Counter(bm.topic for bm, _ in pairs)
     pubs = {n: node.create_publisher(msg_class(r.topics[n]), n,
                                      _late_match_depth(_qos(n, channels[n]), per_topic[n]))
             for n in names}

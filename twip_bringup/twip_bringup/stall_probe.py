@@ -104,10 +104,8 @@ class StallProbe:
     def _close(self) -> None:
         for c, p in self.procs.items():
             try:
-                p.stdin.close()
-                out = p.stdout.read()
-                p.wait(timeout=5.0)
-            except (OSError, subprocess.TimeoutExpired):
+                out, _ = p.communicate(timeout=5.0)  # closes stdin: the probe's stop signal
+            except (OSError, subprocess.TimeoutExpired):  # a stopped or hung probe
                 p.kill()
                 p.wait()
                 out = ""

@@ -63,33 +63,63 @@ def deriv_one(x, c, vl, vr, fp, ty, fe, he):
 
 
 @njit(cache=True, inline="always")
-def _rk4(x, c, vl, vr, fp, ty, fe, he, h, k1, k2, k3, k4, tmp):
+def _on_floor(x, c, out):
+    """The derivative with the body held by the floor (psi fixed): the floor's reaction acts
+    on the pitch coordinate only, so the forward row of the mass matrix gives
+    dv = r1 / m11 = dv_free + m12 / m11 * ddpsi_free."""
+    m12 = c[1] * math.cos(x[1]) - c[2]
+    out[3] += m12 / c[0] * out[4]
+    out[4] = 0.0
+    out[1] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _rk4(x, c, vl, vr, fp, ty, fe, he, lo, hi, h, k1, k2, k3, k4, tmp):
     _deriv(x, c, vl, vr, fp, ty, fe, he, k1)
+    # lying on the floor (put there by _floor, so dpsi = 0) with the pitch pushed into it
+    held = (x[1] >= hi and x[4] >= 0.0 and k1[4] >= 0.0) or \
+        (x[1] <= lo and x[4] <= 0.0 and k1[4] <= 0.0)
+    if held:
+        _on_floor(x, c, k1)
     for j in range(10):
         tmp[j] = x[j] + 0.5 * h * k1[j]
     _deriv(tmp, c, vl, vr, fp, ty, fe, he, k2)
+    if held:
+        _on_floor(tmp, c, k2)
     for j in range(10):
         tmp[j] = x[j] + 0.5 * h * k2[j]
     _deriv(tmp, c, vl, vr, fp, ty, fe, he, k3)
+    if held:
+        _on_floor(tmp, c, k3)
     for j in range(10):
         tmp[j] = x[j] + h * k3[j]
     _deriv(tmp, c, vl, vr, fp, ty, fe, he, k4)
+    if held:
+        _on_floor(tmp, c, k4)
     for j in range(10):
         x[j] = x[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
 
 @njit(cache=True, inline="always")
-def _floor(x, lo, hi):
-    """Floor contact: the body rests where its frame meets the floor (pitch state in [lo, hi]);
-    an inelastic stop, the pitch rate into the floor is lost and the wheels roll on."""
+def _floor(x, c, lo, hi):
+    """Floor contact: the body rests where its frame meets the floor (pitch state in [lo, hi]).
+
+    An inelastic stop by an impulse on the pitch coordinate only: the pitch rate into the floor
+    is lost and the generalized momentum of the forward motion, m11 v + m12(psi) dpsi, is kept.
+    Applied after each substep this is the constrained motion (psi fixed, dv = r1 / m11) to
+    first order: the unconstrained substep's share of v that came from the fall is handed back,
+    so a robot lying on the floor is not pushed along by gravity."""
+    side = 0.0
     if x[1] > hi:
         x[1] = hi
-        if x[4] > 0.0:
-            x[4] = 0.0
+        side = 1.0
     elif x[1] < lo:
         x[1] = lo
-        if x[4] < 0.0:
-            x[4] = 0.0
+        side = -1.0
+    if side != 0.0 and side * x[4] > 0.0:
+        m12 = c[1] * math.cos(x[1]) - c[2]
+        x[3] += m12 / c[0] * x[4]
+        x[4] = 0.0
 
 
 @njit(cache=True, inline="always")
@@ -103,13 +133,13 @@ def _advance_one(x, c, u0l, u0r, u1l, u1r, fp, ty, fe, he, lo, hi, h, n_sub, t_s
         t0 = s * h
         t1 = t0 + h
         if t_switch <= t0:
-            _rk4(x, c, u1l, u1r, fp, ty, fe, he, h, k1, k2, k3, k4, tmp)
+            _rk4(x, c, u1l, u1r, fp, ty, fe, he, lo, hi, h, k1, k2, k3, k4, tmp)
         elif t_switch >= t1:
-            _rk4(x, c, u0l, u0r, fp, ty, fe, he, h, k1, k2, k3, k4, tmp)
+            _rk4(x, c, u0l, u0r, fp, ty, fe, he, lo, hi, h, k1, k2, k3, k4, tmp)
         else:  # the command changes inside this substep: split it there
-            _rk4(x, c, u0l, u0r, fp, ty, fe, he, t_switch - t0, k1, k2, k3, k4, tmp)
-            _rk4(x, c, u1l, u1r, fp, ty, fe, he, t1 - t_switch, k1, k2, k3, k4, tmp)
-        _floor(x, lo, hi)
+            _rk4(x, c, u0l, u0r, fp, ty, fe, he, lo, hi, t_switch - t0, k1, k2, k3, k4, tmp)
+            _rk4(x, c, u1l, u1r, fp, ty, fe, he, lo, hi, t1 - t_switch, k1, k2, k3, k4, tmp)
+        _floor(x, c, lo, hi)
         if s + 1 == snap_at:
             for j in range(10):
                 snap[j] = x[j]

@@ -93,9 +93,10 @@ class PlantSimCore:
                                  f"control period ({self.dt} s)")
         self.v_max = sim_cfg["motor_voltage_limit_v"]
         floor = sim_cfg["floor_contact_deg"]
-        if not 0.0 < floor <= 180.0:
+        if not 0.0 < floor < 90.0:
             raise SimConfigError(f"plant_sim.floor_contact_deg={floor}: the body pitch at which "
-                                 "the frame meets the floor must be in (0, 180] deg")
+                                 "the frame meets the floor must be in (0, 90) deg (at 90 deg "
+                                 "the IMU's Euler yaw is undefined)")
         self.floor = math.radians(floor)
         self.push_fraction = sim_cfg["hand_push_fraction"]
         bp = sim_cfg["balance_point_deg"] if balance_point_deg is None else balance_point_deg
@@ -108,6 +109,9 @@ class PlantSimCore:
         self.fsr = FsrModel(FsrCurve.from_params(devices["fsr"]), sim_cfg["fsr"], noise)
         self.seed = seed
         self.psi0 = np.broadcast_to(np.radians(np.asarray(psi0_deg, float)), (self.n,)).copy()
+        if np.any(np.abs(self.psi0) >= self.floor):
+            raise SimConfigError(f"initial pitch psi0_deg={psi0_deg}: at or beyond the floor "
+                                 f"(plant_sim.floor_contact_deg={floor})")
         self.parallel = (self.n >= 64) if parallel is None else parallel
         self.reset()
         self._warm_up()
