@@ -83,6 +83,13 @@ def test_short_soak_is_intact_balanced_and_sampled(tmp_path):
         assert res["rss_mb_end"][n] == pytest.approx(s[-1][1], abs=1e-3)
         assert res["cpu_percent"][n] > 0.0, n
     assert res["rss_slope_max_mb_per_h"] == max(res["rss_slope_mb_per_h"].values())
+    # a probe per CPU ran beside it; every gap it kept is listed, and the text summary says so
+    ms = res["machine_stalls"]
+    assert sorted(ms["per_cpu"]) == [str(c) for c in sorted(os.sched_getaffinity(0))], ms
+    assert len(res["machine_stall_gaps"]) == ms["count"]
+    text = S.summary_lines(res)
+    assert any(line.startswith("machine stalls (a pinned probe per CPU") and
+               f"in them: {att['in_stalls']} of {att['misses']}" in line for line in text), text
     assert any("missed deadlines" in line and "RSS MB" in line for line in lines), lines
     # the programmed hands reached the plant (sample by sample, up to the publish hold)
     rec, _ = L.load_record(tmp_path / "run")

@@ -134,6 +134,9 @@ def run(args) -> int:
         if cpu:
             print("cpu per node (% of one core, realtime run): "
                   + ", ".join(f"{n} {p:.1f}" for n, p in sorted(cpu.items())))
+        if figures.get("machine_stalls"):
+            from twip_bringup.stall_probe import summary_line
+            print(summary_line(figures["machine_stalls"], figures.get("missed_attribution")))
         if "soak" in figures:
             from twip_bringup.soak import summary_lines
             print("\n".join(summary_lines(figures["soak"])))

@@ -364,6 +364,7 @@ def soak(duration_s: float, seed: int = 0, progress: Callable[[str], None] = pri
 
 def summary_lines(res: dict) -> list:
     """The soak result as text lines (for `twip bench --soak` without --json)."""
+    from twip_bringup.stall_probe import summary_line
     out = [f"soak {res['duration_s']:.0f} s realtime walk-assist (seed {res['seed']}): "
            f"{res['samples']} samples, missed deadlines {res['missed_deadlines']} "
            f"({res['missed_attribution']['in_stalls']} during machine stalls), "
@@ -372,6 +373,7 @@ def summary_lines(res: dict) -> list:
            f"bag {res['bag']['path']}: {res['bag']['messages']} messages read by rosbags, "
            f"recorder wrote {res['bag']['recorder_messages']}: "
            f"{'intact' if res['bag']['readable'] else 'NOT INTACT ' + str(res['bag']['error'])}",
+           summary_line(res["machine_stalls"], res["missed_attribution"]),
            f"{'node':16s} {'RSS end MB':>10s} {'slope MB/h':>10s} {'CPU %':>6s}"]
     for n in res["rss_mb_end"]:
         end, sl = res["rss_mb_end"][n], res["rss_slope_mb_per_h"][n]

@@ -138,3 +138,17 @@ class StallProbe:
         return sorted([round(end - t0, 3), round(1e3 * gap, 1), c,
                        None if st is None else round(1e3 * st, 1)]
                       for c, g in self.by_cpu.items() for end, gap, st in g)
+
+
+def summary_line(stalls: dict, attribution: Optional[dict] = None) -> str:
+    """One line for people: StallProbe.summary() (and graph_bench.attribute_misses)."""
+    per = "; ".join(f"CPU {c}: {v['count']} (worst {v['worst_ms']:g} ms, {v['with_steal']} with "
+                    f"steal)" for c, v in stalls.get("per_cpu", {}).items())
+    nice = ",".join(str(n) for n in stalls.get("nice", [])) or "?"
+    line = (f"machine stalls (a pinned probe per CPU, nice {nice}): {stalls['count']} gaps > "
+            f"{stalls['threshold_ms']:g} ms, worst {stalls['worst_ms']:g} ms ({per})")
+    if attribution:
+        line += (f"; missed deadlines in them: {attribution['in_stalls']} of "
+                 f"{attribution['misses']}")
+    return line
+
