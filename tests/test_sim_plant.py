@@ -150,3 +150,17 @@ def test_floor_contact_angle_is_checked(env):
             make(env, sim={"floor_contact_deg": bad})
     with pytest.raises(SimConfigError, match="psi0_deg=85.0"):
         make(env, psi0_deg=85.0)  # a start beyond the floor (default 80 deg)
+
+
+def test_a_body_exactly_on_the_floor_moving_into_it_is_stopped(env):
+    """The edge a substep can end on: pitch exactly at the floor, rate into it (review finding:
+    it used to keep its rate for ever while the floor froze the pitch)."""
+    pl = make(env, sim={"floor_contact_deg": 70.0}, balance_point_deg=1.0, noise=False)
+    pl.X[0, M.PSI] = math.radians(70.0) - pl.delta[0]
+    pl.X[0, M.DPSI] = 1.0
+    pl._x1 = None
+    for _ in range(40):
+        pl.apply_and_advance(0.0, 0.0)
+    tr = pl.truth()
+    assert math.degrees(tr.psi) == pytest.approx(70.0, abs=1e-9) and tr.dpsi == 0.0
+    assert abs(tr.v) < 1e-3, tr.v

@@ -89,7 +89,8 @@ def test_short_soak_is_intact_balanced_and_sampled(tmp_path):
     assert len(res["machine_stall_gaps"]) == ms["count"]
     text = S.summary_lines(res)
     assert any(line.startswith("machine stalls (a pinned probe per CPU") and
-               f"in them: {att['in_stalls']} of {att['misses']}" in line for line in text), text
+               f"{ms['count']} gaps" in line for line in text), text
+    assert f"({att['in_stalls']} during machine stalls)" in text[0], text
     assert any("missed deadlines" in line and "RSS MB" in line for line in lines), lines
     # the programmed hands reached the plant (sample by sample, up to the publish hold)
     rec, _ = L.load_record(tmp_path / "run")

@@ -29,8 +29,8 @@ def test_stall_probe_reports_a_pause_of_one_cpu_with_its_steal():
     assert out["threshold_ms"] == 30.0 and out["cpus"] == cpus and len(out["nice"]) == 1
     worst = out["per_cpu"][str(stopped)]
     assert worst["count"] >= 1 and worst["worst_ms"] >= 140.0, out
-    for c in cpus[:-1]:  # the other CPUs' probes ran on
-        assert out["per_cpu"][str(c)]["worst_ms"] < 140.0, out
+    for c in cpus[:-1]:  # the other CPUs' probes ran on (a pause of the VM may show, shorter)
+        assert out["per_cpu"][str(c)]["worst_ms"] < worst["worst_ms"], out
     # the gap is in the merged list too, as (end monotonic s, length s)
     assert any(g >= 0.14 and end <= time.monotonic() for end, g in p.gaps)
     # steal is a number (s) or None where /proc/stat has no steal column, never garbage

@@ -373,7 +373,7 @@ def summary_lines(res: dict) -> list:
            f"bag {res['bag']['path']}: {res['bag']['messages']} messages read by rosbags, "
            f"recorder wrote {res['bag']['recorder_messages']}: "
            f"{'intact' if res['bag']['readable'] else 'NOT INTACT ' + str(res['bag']['error'])}",
-           summary_line(res["machine_stalls"], res["missed_attribution"]),
+           summary_line(res["machine_stalls"]),
            f"{'node':16s} {'RSS end MB':>10s} {'slope MB/h':>10s} {'CPU %':>6s}"]
     for n in res["rss_mb_end"]:
         end, sl = res["rss_mb_end"][n], res["rss_slope_mb_per_h"][n]

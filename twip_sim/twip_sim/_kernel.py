@@ -4,8 +4,8 @@ Why compiled: a 15 s scenario is 15000 RK4 steps at 1 kHz; the numpy model costs
 microseconds per call on one plant, the compiled twin well under one. The equations are
 ``twip_sim.model.Model.deriv`` term by term, on the coefficients that Model precomputes
 (``coefficients``); tests/test_sim_plant.py checks the twin against Model.deriv. The floor
-contact (``_floor``) is a constraint on the state after each substep, not part of the
-equations of motion.
+contact is not part of the equations of motion: ``_floor`` (the impact, after each substep)
+and ``_on_floor`` (the derivative while the floor holds the body) add it (docs/model.md).
 """
 from __future__ import annotations
 
@@ -102,18 +102,17 @@ def _rk4(x, c, vl, vr, fp, ty, fe, he, lo, hi, h, k1, k2, k3, k4, tmp):
 
 @njit(cache=True, inline="always")
 def _floor(x, c, lo, hi):
-    """Floor contact: the body rests where its frame meets the floor (pitch state in [lo, hi]).
+    """Floor contact, arriving: the frame meets the floor at pitch state lo or hi.
 
-    An inelastic stop by an impulse on the pitch coordinate only: the pitch rate into the floor
-    is lost and the generalized momentum of the forward motion, m11 v + m12(psi) dpsi, is kept.
-    Applied after each substep this is the constrained motion (psi fixed, dv = r1 / m11) to
-    first order: the unconstrained substep's share of v that came from the fall is handed back,
-    so a robot lying on the floor is not pushed along by gravity."""
+    After each substep: a pitch past (or on) the floor is put on it, and a pitch rate into the
+    floor is lost by an impulse on the pitch coordinate only (an inelastic stop), which keeps
+    the generalized momentum of the forward motion, m11 v + m12(psi) dpsi. Lying there is
+    ``_on_floor``'s (in ``_rk4``)."""
     side = 0.0
-    if x[1] > hi:
+    if x[1] >= hi:
         x[1] = hi
         side = 1.0
-    elif x[1] < lo:
+    elif x[1] <= lo:
         x[1] = lo
         side = -1.0
     if side != 0.0 and side * x[4] > 0.0:
