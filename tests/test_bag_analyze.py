@@ -181,8 +181,14 @@ def test_live_analysis_equals_the_bag_analysis_of_the_same_run(tmp_path):
     """The live summary and the recorded bag give the same numbers (one run, both listening)."""
     import signal
     from bag_procs import HERE, start_recorder, stop, wait_for
+    # Both analyses over the same stamped window, which leaves out the first 100 samples (0.5 s
+    # of wall time at 200 Hz): the topics are best effort (sensor data), the publisher starts
+    # once *its* side of each match is complete, and a listener whose side completes later
+    # (matching is not symmetric; a CI run saw the recorder miss the first 3) loses what came
+    # before. Stamps are k / 40 Hz, so the 400 samples span 0 .. 9.975 s.
+    window = ("--window", "2.5", "9.975")
     live = subprocess.Popen([PY, "-m", "twip_bringup.cli", "analyze", "--live", "--json",
-                             "--psi-target", "0"], stdout=subprocess.PIPE,
+                             "--psi-target", "0", *window], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     rec = start_recorder(tmp_path / "bag")
     try:
@@ -198,11 +204,11 @@ def test_live_analysis_equals_the_bag_analysis_of_the_same_run(tmp_path):
         out, err = live.communicate(timeout=30)
     assert live.returncode == 0, err
     got = json.loads(out)
-    assert got["bag"] == "live" and got["samples"] >= 0.9 * 400
-    # The topics are best effort (sensor data): while discovery completes, the first samples
-    # may reach one listener and not the other. Compare the same stamped window.
-    from_bag = json.loads(_analyze(tmp_path / "bag", "--json", "--psi-target", "0", "--window",
-                                   got["stamp_first_s"], got["stamp_last_s"]).stdout)
+    assert got["bag"] == "live" and got["samples"] >= 0.9 * 300
+    assert got["stamp_first_s"] == pytest.approx(2.5) and got["stamp_last_s"] == \
+        pytest.approx(9.975)
+    from_bag = json.loads(_analyze(tmp_path / "bag", "--json", "--psi-target", "0",
+                                   *window).stdout)
     assert got["samples"] == from_bag["samples"]
     assert (got["stamp_first_s"], got["stamp_last_s"]) == \
         (from_bag["stamp_first_s"], from_bag["stamp_last_s"])
