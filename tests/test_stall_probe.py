@@ -7,10 +7,6 @@ import sys
 import time
 
 
-def _probe_pid(probe, cpu):
-    return probe.procs[cpu].pid
-
-
 def test_stall_probe_reports_a_pause_of_one_cpu_with_its_steal():
     """A probe per CPU: stopping the CPU-1 probe for 150 ms is a gap on CPU 1 only."""
     from twip_bringup.stall_probe import StallProbe
@@ -21,9 +17,9 @@ def test_stall_probe_reports_a_pause_of_one_cpu_with_its_steal():
             assert os.sched_getaffinity(proc.pid) == {c}
         time.sleep(0.2)
         stopped = cpus[-1]
-        os.kill(_probe_pid(p, stopped), signal.SIGSTOP)
+        os.kill(p.procs[stopped].pid, signal.SIGSTOP)
         time.sleep(0.15)
-        os.kill(_probe_pid(p, stopped), signal.SIGCONT)
+        os.kill(p.procs[stopped].pid, signal.SIGCONT)
         time.sleep(0.05)
     out = p.summary()
     assert out["threshold_ms"] == 30.0 and out["cpus"] == cpus and len(out["nice"]) == 1

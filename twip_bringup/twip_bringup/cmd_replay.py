@@ -107,10 +107,9 @@ def _late_match_depth(qos, n_messages: int):
         return qos  # best effort: nothing is resent anyway
     if qos.durability != DurabilityPolicy.VOLATILE:
         return qos  # transient local: the depth is what a late joiner gets (the last value)
-    deep = QoSProfile(history=qos.history, depth=max(qos.depth,
-                                                     min(n_messages, LATE_MATCH_DEPTH_MAX)),
+    return QoSProfile(history=qos.history,
+                      depth=max(qos.depth, min(n_messages, LATE_MATCH_DEPTH_MAX)),
                       reliability=qos.reliability, durability=qos.durability)
-    return deep
 
 
 def _stamped(reader, names):

@@ -29,10 +29,10 @@ def attribute_misses(sent_s, fresh, gaps, period_s: float, margin_s: Optional[fl
     ``sent_s``: per sample, when it left plant_sim (CLOCK_MONOTONIC, the run record's
     ``sent_wall_s``); ``fresh``: 1 where its own command was applied, 0 for a miss
     (``cmd_fresh``); ``gaps``: stall_probe.StallProbe.gaps, (end, length) on the same clock.
-    Sample k's command is due one period after it left; a miss is *in a stall* when a probe gap overlaps
-    [sent_k - margin, sent_k + period + margin] (margin default one period: the samples rushed
-    out right after a pause are due at once). Misses the probe cannot explain (including those
-    of pauses shorter than its threshold) count as outside: the graph's own.
+    Sample k's command is due one period after it left; a miss is *in a stall* when a probe
+    gap overlaps [sent_k - margin, sent_k + period + margin] (margin default one period: the
+    samples rushed out right after a pause are due at once). Misses the probe cannot explain
+    (including those of pauses shorter than its threshold) count as outside: the graph's own.
 
     Returns {misses, in_stalls, outside_stalls, outside_at_s: [s after sample 0, first
     ``listed``]}.

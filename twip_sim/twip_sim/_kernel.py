@@ -63,12 +63,17 @@ def deriv_one(x, c, vl, vr, fp, ty, fe, he):
 
 
 @njit(cache=True, inline="always")
+def _m12_over_m11(x, c):
+    """The pitch-forward coupling of the mass matrix, m12(psi) / m11 (as in ``_deriv``)."""
+    return (c[1] * math.cos(x[1]) - c[2]) / c[0]
+
+
+@njit(cache=True, inline="always")
 def _on_floor(x, c, out):
     """The derivative with the body held by the floor (psi fixed): the floor's reaction acts
     on the pitch coordinate only, so the forward row of the mass matrix gives
     dv = r1 / m11 = dv_free + m12 / m11 * ddpsi_free."""
-    m12 = c[1] * math.cos(x[1]) - c[2]
-    out[3] += m12 / c[0] * out[4]
+    out[3] += _m12_over_m11(x, c) * out[4]
     out[4] = 0.0
     out[1] = 0.0
 
@@ -116,8 +121,7 @@ def _floor(x, c, lo, hi):
         x[1] = lo
         side = -1.0
     if side != 0.0 and side * x[4] > 0.0:
-        m12 = c[1] * math.cos(x[1]) - c[2]
-        x[3] += m12 / c[0] * x[4]
+        x[3] += _m12_over_m11(x, c) * x[4]
         x[4] = 0.0
 
 

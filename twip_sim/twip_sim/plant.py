@@ -101,6 +101,9 @@ class PlantSimCore:
         self.push_fraction = sim_cfg["hand_push_fraction"]
         bp = sim_cfg["balance_point_deg"] if balance_point_deg is None else balance_point_deg
         self.delta = np.broadcast_to(np.radians(np.asarray(bp, float)), (self.n,)).copy()
+        # the floor is met at the body's (IMU's) pitch +-floor: state pitch = body pitch - delta
+        self.lim = np.ascontiguousarray(np.stack([-self.floor - self.delta,
+                                                  self.floor - self.delta], axis=1))
         noise = sim_cfg["noise"] if noise is None else bool(noise)
         self.imu = ImuModel(sim_cfg["imu"], noise)
         self.imu_period_ns = round(NS / self.imu.rate)
@@ -127,9 +130,6 @@ class PlantSimCore:
     def reset(self) -> None:
         self.X = np.zeros((self.n, M.N_STATES))
         self.X[:, M.PSI] = self.psi0 - self.delta
-        # the floor is met at the body's (IMU's) pitch +-floor: state pitch = body pitch - delta
-        self.lim = np.ascontiguousarray(np.stack([-self.floor - self.delta,
-                                                  self.floor - self.delta], axis=1))
         self.noise = NoiseStream(self.seed)
         self.snap = self.X.copy()
         self._nosnap = self.X.copy()
