@@ -3,7 +3,8 @@
 Benchmarks, not tests: they take minutes, depend on the machine's load, and print what they
 measured against the target, with a pass/fail column. ``--json`` gives the numbers under the
 keys the issues name: {latency_ms: {p50, p99}, lockstep_rtf, startup_s, cpu_percent: {node: %},
-missed_deadlines, offline_rtf, sweep_s, design_s, ...}; ``--soak`` adds the issue-6 soak
+missed_deadlines, offline_rtf, sweep_s, design_s, ...} and ``middleware_floor`` (the same
+graph with no work in it: {lockstep_rtf, latency_ms}, twip_bringup.middleware_floor); ``--soak`` adds the issue-6 soak
 (``soak``: missed deadlines, RSS slope per node, bag intact), alone unless ``--only`` is given.
 """
 from __future__ import annotations
@@ -23,6 +24,14 @@ TARGETS = [
     ("latency_ms.p99", "<= 3 ms (issue 5: sensor -> command, realtime)", lambda v: v <= 3.0),
     ("lockstep_rtf", ">= 20x real time (issue 5: walk_assist lockstep)", lambda v: v >= 20.0),
     ("startup_s", "<= 5 s (issue 5: graph start-up)", lambda v: v <= 5.0),
+    ("middleware_floor.latency_ms.p99", "<= 3 ms (issue 5's p99, for the no-work skeleton graph)",
+     lambda v: v <= 3.0),
+    ("middleware_floor.lockstep_rtf", ">= 20x (issue 5's lockstep, for the no-work skeleton)",
+     lambda v: v >= 20.0),
+    ("middleware_floor.minimal.latency_ms.p99", "<= 3 ms (issue 5's p99, minimal no-work graph)",
+     lambda v: v <= 3.0),
+    ("middleware_floor.minimal.lockstep_rtf", ">= 20x (issue 5's lockstep, minimal no-work graph)",
+     lambda v: v >= 20.0),
     ("missed_deadlines", "0 (issue 5: realtime run)", lambda v: v == 0),
     ("soak.missed_deadlines", "0 (issue 6: realtime walk-assist soak)", lambda v: v == 0),
     ("soak.balanced", "true (issue 6: balanced through the soak)", lambda v: v is True),
@@ -32,6 +41,7 @@ TARGETS = [
 ]
 
 
+PARTS = ["design", "offline", "graph", "floor"]
 REALTIME_MAX_S = 1e7  # plant_sim's duration_s parameter range (twip_sim.nodes.plant_sim SPECS)
 
 
@@ -39,8 +49,10 @@ def add_parser(sub):
     from twip_bringup import cli_types as T
     p = sub.add_parser("bench", help="measure the speed targets (design, offline sim, sweep, graph)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    p.add_argument("--only", choices=["design", "offline", "graph"], action="append",
-                   help="run only these parts (repeatable; default: all)")
+    p.add_argument("--only", choices=PARTS, action="append",
+                   help="run only these parts (repeatable; default: all). floor: the "
+                        "middleware floor, the graph's processes and topics with no work in "
+                        "them (twip_bringup.middleware_floor)")
     p.add_argument("--realtime-s", type=T.float_in(0.0, REALTIME_MAX_S, lo_open=True),
                    default=30.0, metavar="S",
                    help="length of the realtime graph run for latency and missed deadlines "
@@ -94,7 +106,7 @@ def _soak(minutes: float) -> dict:
 
 
 def run(args) -> int:
-    parts = args.only or (["design", "offline", "graph"] if not args.soak else [])
+    parts = args.only or (PARTS if not args.soak else [])
     figures: dict = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                                  "load_avg_1min": os.getloadavg()[0]}}
     t0 = time.perf_counter()
@@ -111,6 +123,15 @@ def run(args) -> int:
             print(f"twip bench: graph run failed: {e}", file=sys.stderr)
             return 1
         figures["realtime_run_s"] = args.realtime_s
+    if "floor" in parts:
+        from twip_bringup import middleware_floor
+        _say("floor: the skeleton graph (same processes and topics, no work), lockstep 2000 "
+             "samples, realtime 20 s ...")
+        try:
+            figures["middleware_floor"] = middleware_floor.floor(progress=_say)
+        except (RuntimeError, TimeoutError) as e:
+            print(f"twip bench: middleware floor run failed: {e}", file=sys.stderr)
+            return 1
     if args.soak:
         figures.update(_soak(args.soak_minutes))
     # peak RSS of this process (design + offline work run in-process)
@@ -125,15 +146,23 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(figures, indent=1, default=float))
     else:
-        print(f"{'figure':22s} {'measured':>12s}  {'met':4s} target")
+        width = max([6] + [len(k) for k in verdicts])
+        print(f"{'figure':{width}s} {'measured':>9s}  {'met':4s} target")
         for key, v in verdicts.items():
             val = v["value"]
             shown = f"{val:.3g}" if isinstance(val, float) else str(val)
-            print(f"{key:22s} {shown:>12s}  {'yes' if v['met'] else 'NO':4s} {v['target']}")
+            print(f"{key:{width}s} {shown:>9s}  {'yes' if v['met'] else 'NO':4s} {v['target']}")
         cpu = figures.get("cpu_percent")
         if cpu:
             print("cpu per node (% of one core, realtime run): "
                   + ", ".join(f"{n} {p:.1f}" for n, p in sorted(cpu.items())))
+        fl = figures.get("middleware_floor")
+        if fl:
+            for name, f in (("this graph", fl), ("minimal graph", fl["minimal"])):
+                print(f"middleware floor, {name} with no work ({f['processes']} processes): "
+                      f"lockstep {f['lockstep_rtf']:.1f}x, realtime p50 "
+                      f"{f['latency_ms']['p50']:.2f} / p99 {f['latency_ms']['p99']:.2f} ms")
+            print("(a target the floor misses is out of reach for any node code on this machine)")
         if figures.get("machine_stalls"):
             from twip_bringup.stall_probe import summary_line
             print(summary_line(figures["machine_stalls"], figures.get("missed_attribution")))

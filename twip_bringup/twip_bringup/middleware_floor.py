@@ -1,0 +1,310 @@
+"""The middleware floor: what the graph's processes and topics cost with no work in them.
+
+Why: issue 5's speed targets (sensor -> command p99 <= 3 ms, lockstep >= 20x real time) are
+about the whole graph, and most of its time is rclpy and DDS per message (docs/performance.md,
+"Where the CPU goes"). This benchmark runs a *skeleton* of the graph: the same nine processes,
+the same topics with the same message types, QoS and sizes, the same pairing of each sample's
+inputs by stamp, ``use_sim_time`` (so every node takes /clock), the same executor and
+environment as `twip launch` -- but every callback only forwards: no validation, no cores, no
+plant. Whatever the real graph does on top can only be slower, so if the skeleton misses a
+target on a machine, no node code can meet it there. ``ROLES`` is checked against the running
+graph's own subscriptions and publications by tests/test_middleware_floor.py.
+
+A second skeleton, ``MINIMAL_ROLES``, is the fewest processes and messages issue 5 allows (its
+eight nodes, each sample's control path and /clock only): the floor of any design of the graph
+in these processes on this machine.
+
+Run: ``twip bench --only floor`` (both skeletons, both modes), or one process by hand:
+``python -m twip_bringup.middleware_floor ROLE lockstep|realtime SAMPLES graph|minimal``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from typing import Callable, Optional
+
+from twip_msgs_py import contract
+
+PERIOD_NS = int(round(1e9 / contract.CONTROL_RATE_HZ))
+RESULT_MARK = "floor result: "  # plant_sim's line with the JSON figures
+SAFETY_VALUES = 14  # key/values of a /safety/state message (docs/topics.md lists them)
+LOCKSTEP_DEADLINE_S = 0.25  # a lockstep sample unanswered this long counts as lost
+WARMUP = 20  # first samples left out of the latency figures (caches, first matches)
+
+
+@dataclasses.dataclass(frozen=True)
+class Role:
+    """One process of the skeleton: contract keys it pairs per sample, subscribes to without
+    waiting (newest value or event topics), and publishes per sample (in the real node's order)."""
+
+    awaited: tuple
+    newest: tuple
+    outputs: tuple
+    sim_time: bool = True
+    events: tuple = ()  # publishers the real node has for event topics (never per sample)
+    diagnostics: bool = True  # publishes /diagnostics at 1 Hz, as every node of the graph
+
+
+ROLES = {
+    "plant_sim": Role(("device_motor_cmd",),
+                      ("cascade_state", "diagnostics"),
+                      ("clock", "device_imu", "device_encoders", "device_handrail",
+                       "ground_truth"), sim_time=False, events=("goal",)),
+    "imu_driver": Role(("device_imu",), (), ("imu",)),
+    "encoder_driver": Role(("device_encoders",), (), ("joint_states",)),
+    "force_driver": Role(("device_handrail",), (), ("handrail_left", "handrail_right")),
+    "handrail_intent": Role(("handrail_left", "handrail_right"), ("odom", "goal"), ("intent",)),
+    "cascade": Role(("imu", "joint_states", "intent"), ("safety_state",),
+                    ("odom", "balance_voltage", "cascade_state")),
+    "steering": Role(("imu", "intent"), ("safety_state",), ("steering_voltage",)),
+    "mixer": Role(("balance_voltage", "steering_voltage", "safety_state"), (),
+                  ("device_motor_cmd",)),
+    "safety_supervisor": Role(("imu", "joint_states", "handrail_left", "handrail_right",
+                               "intent"), ("odom", "estop"), ("safety_state",)),
+}
+
+
+# The fewest processes and messages issue 5 allows: its nodes (no supervisor, issue 6), each
+# sample's control path only (no odometry, cascade state, ground truth, diagnostics), /clock.
+MINIMAL_ROLES = {
+    "plant_sim": Role(("device_motor_cmd",), (), ("clock", "device_imu", "device_encoders",
+                                                   "device_handrail"), sim_time=False,
+                      diagnostics=False),
+    "imu_driver": Role(("device_imu",), (), ("imu",), diagnostics=False),
+    "encoder_driver": Role(("device_encoders",), (), ("joint_states",), diagnostics=False),
+    "force_driver": Role(("device_handrail",), (), ("handrail_left", "handrail_right"),
+                         diagnostics=False),
+    "handrail_intent": Role(("handrail_left", "handrail_right"), (), ("intent",),
+                            diagnostics=False),
+    "cascade": Role(("imu", "joint_states", "intent"), (), ("balance_voltage",),
+                    diagnostics=False),
+    "steering": Role(("imu", "intent"), (), ("steering_voltage",), diagnostics=False),
+    "mixer": Role(("balance_voltage", "steering_voltage"), (), ("device_motor_cmd",),
+                  diagnostics=False),
+}
+TOPOLOGIES = {"graph": ROLES, "minimal": MINIMAL_ROLES}
+
+
+def sample_msg(key: str, stamp_ns: int):
+    """A message of ``key``'s type stamped ``stamp_ns``, with the real messages' array sizes."""
+    t = contract.topic(key)
+    m = t.msg_class()()
+    sec, nsec = divmod(stamp_ns, 10**9)
+    if key == "clock":
+        m.clock.sec, m.clock.nanosec = sec, nsec
+        return m
+    m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+    m.header.frame_id = t.frame_id
+    if t.msg_type.endswith("/JointState"):
+        m.name = (["psi_ref", "v_ref", "p_ref", "p", "v"] if key == "cascade_state"
+                  else list(contract.WHEEL_JOINTS))
+        n = len(m.name)
+        m.position, m.velocity, m.effort = [0.1] * n, [0.2] * n, [0.3] * n
+    elif t.msg_type.endswith("/DiagnosticArray"):
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+        st = DiagnosticStatus(name="safety_supervisor", message="RUN: ok", hardware_id="twip")
+        st.values = [KeyValue(key=f"value_{i}", value="0.025000") for i in range(SAFETY_VALUES)]
+        m.status = [st]
+    elif t.msg_type.endswith("/Odometry"):
+        m.child_frame_id = contract.FRAME_BASE
+    return m
+
+
+def stamp_ns_of(key: str, msg) -> int:
+    s = msg.clock if key == "clock" else msg.header.stamp
+    return s.sec * 10**9 + s.nanosec
+
+
+def percentiles(lat_s) -> dict:
+    import numpy as np
+    a = np.asarray(lat_s[WARMUP:], dtype=float) * 1e3
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max()), "n": int(a.size)}
+
+
+def serve(role: str, mode: str, samples: int, topology: str = "graph",
+          out: Callable[[str], None] = print) -> None:
+    """Run one process of the skeleton until killed (plant_sim: until ``samples`` answered)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from twip_msgs_py.node_tools import make_executor
+    from twip_msgs_py.qos import qos_profile
+    roles = TOPOLOGIES[topology]
+    r = roles[role]
+    rclpy.init()
+    node = rclpy.create_node(role, parameter_overrides=[
+        Parameter("use_sim_time", value=r.sim_time)])
+
+    def endpoint(key):
+        t = contract.topic(key)
+        return t.msg_class(), t.name, qos_profile(t)
+
+    pubs = {k: node.create_publisher(*endpoint(k)) for k in r.outputs}
+    for key in r.events:
+        node.create_publisher(*endpoint(key))
+    diag = node.create_publisher(*endpoint("diagnostics"))
+    pending: dict = {}  # stamp -> awaited keys seen
+    sent: dict = {}  # plant_sim: stamp -> perf_counter when it left, until answered
+    lat: list = []
+    state = {"next": PERIOD_NS, "last": samples * PERIOD_NS, "lost": 0}
+
+    def emit(k_ns):
+        for key in r.outputs:
+            pubs[key].publish(sample_msg(key, k_ns))
+        if r.diagnostics and k_ns % 10**9 == 0:  # the nodes' 1 Hz /diagnostics
+            diag.publish(sample_msg("diagnostics", k_ns))
+
+    def send_next() -> bool:
+        k_ns = state["next"]
+        if k_ns > state["last"]:
+            return False
+        state["next"] += PERIOD_NS
+        sent[k_ns] = time.perf_counter()
+        emit(k_ns)
+        return True
+
+    def on(key, msg):
+        k = stamp_ns_of(key, msg)
+        got = pending.setdefault(k, set())
+        got.add(key)
+        if len(got) < len(r.awaited):
+            return
+        del pending[k]
+        if role != "plant_sim":
+            emit(k)
+        elif k in sent:
+            lat.append(time.perf_counter() - sent.pop(k))
+            if mode == "lockstep":
+                send_next()
+
+    def subscribe(key, callback):
+        msg_type, name, qos = endpoint(key)
+        node.create_subscription(msg_type, name, callback, qos)
+
+    for key in r.awaited:
+        subscribe(key, lambda m, key=key: on(key, m))
+    for key in r.newest:
+        subscribe(key, lambda m: None)
+    ex = make_executor()
+    ex.add_node(node)
+    if role != "plant_sim":
+        from rclpy.executors import ExternalShutdownException
+        try:
+            while rclpy.ok():
+                ex.spin_once(timeout_sec=0.25)
+        except (KeyboardInterrupt, ExternalShutdownException):  # the launcher's SIGINT
+            pass
+        return
+    # sample 0 only when every per-sample publisher has a subscriber and the command has a writer
+    t_end = time.monotonic() + 60.0
+    consumed = {k for other in roles.values() for k in other.awaited}
+    while (not all(p.get_subscription_count() for k, p in pubs.items() if k in consumed)
+           or not node.count_publishers(contract.topic("device_motor_cmd").name)):
+        if time.monotonic() > t_end:
+            raise TimeoutError("middleware floor: the skeleton graph did not match in 60 s")
+        ex.spin_once(timeout_sec=0.1)
+    t_settle = time.monotonic() + 1.0  # the reverse direction's matches complete too
+    while time.monotonic() < t_settle:
+        ex.spin_once(timeout_sec=0.1)
+    t0 = time.perf_counter()
+    if mode == "lockstep":
+        send_next()
+        while sent:
+            ex.spin_once(timeout_sec=LOCKSTEP_DEADLINE_S)
+            if sent and time.perf_counter() - min(sent.values()) > LOCKSTEP_DEADLINE_S:
+                sent.clear()  # a lost best-effort sample: count it and go on, as plant_sim does
+                state["lost"] += 1
+                send_next()
+    else:
+        nxt = time.perf_counter()
+        while True:
+            if time.perf_counter() >= nxt:
+                if not send_next():
+                    break
+                nxt += PERIOD_NS * 1e-9
+            ex.spin_once(timeout_sec=max(0.0, nxt - time.perf_counter()))
+        t_drain = time.monotonic() + 0.5
+        while sent and time.monotonic() < t_drain:
+            ex.spin_once(timeout_sec=0.05)
+        state["lost"] = len(sent)
+    wall = time.perf_counter() - t0
+    out(RESULT_MARK + json.dumps({
+        "mode": mode, "samples": len(lat), "unanswered": state["lost"], "wall_s": wall,
+        "rtf": len(lat) * PERIOD_NS * 1e-9 / wall, "latency_ms": percentiles(lat)}))
+
+
+def run(mode: str, samples: int, topology: str = "graph",
+        log: Optional[Callable[[str], None]] = None, timeout_s: float = 120.0) -> dict:
+    """Start the nine skeleton processes like `twip launch` does (same environment), run
+    ``samples`` samples in ``mode`` (lockstep | realtime), stop them; returns plant_sim's
+    figures {mode, samples, wall_s, rtf, latency_ms: {p50, p99, max, n}, unanswered}."""
+    from twip_bringup import launcher as L
+    if mode not in ("lockstep", "realtime"):
+        raise ValueError(f"mode={mode!r}: lockstep or realtime")
+    if topology not in TOPOLOGIES:
+        raise ValueError(f"topology={topology!r}: one of {', '.join(TOPOLOGIES)}")
+    if samples <= WARMUP:
+        raise ValueError(f"samples={samples}: more than {WARMUP} (the warm-up left out)")
+    found: dict = {}
+
+    def on_line(line):
+        if line.startswith("[plant_sim] " + RESULT_MARK):
+            found.update(json.loads(line.split(RESULT_MARK, 1)[1]))
+        elif log:
+            log(line)
+
+    specs = [L.NodeSpec(name, "twip_bringup", "", __name__) for name in TOPOLOGIES[topology]]
+    argv = (lambda spec: [sys.executable, "-m", __name__, spec.name, mode, str(samples),
+                          topology])
+    with L.Graph(specs, argv, log=on_line) as g:
+        try:
+            code = g.wait_exit("plant_sim", timeout=timeout_s)
+        except L.NodeDied as e:
+            raise RuntimeError(f"middleware floor ({mode}): {e}; last lines: {e.tail}") from None
+        g._forwarders["plant_sim"].join(timeout=5.0)
+    if code != 0 or not found:
+        raise RuntimeError(f"middleware floor ({mode}): plant_sim exited {code} without a result; "
+                           f"last lines: {list(g.tails.get('plant_sim', ()))}")
+    return found
+
+
+def floor(lockstep_samples: int = 2000, realtime_samples: int = 800,
+          progress: Callable[[str], None] = lambda line: None) -> dict:
+    """`twip bench`'s ``middleware_floor``: lockstep speed and realtime latency of the skeleton
+    of this graph (top level) and of the minimal graph issue 5 allows (``minimal``)."""
+    out: dict = {}
+    for topology in ("graph", "minimal"):
+        ls = run("lockstep", lockstep_samples, topology)
+        rt = run("realtime", realtime_samples, topology)
+        fig = {"lockstep_rtf": ls["rtf"], "lockstep_latency_ms": ls["latency_ms"],
+               "latency_ms": rt["latency_ms"],
+               "unanswered": {"lockstep": ls["unanswered"], "realtime": rt["unanswered"]},
+               "processes": len(TOPOLOGIES[topology])}
+        progress(f"floor ({topology}): lockstep {fig['lockstep_rtf']:.1f}x, realtime p99 "
+                 f"{fig['latency_ms']['p99']:.2f} ms")
+        if topology == "graph":
+            out.update(fig)
+        else:
+            out[topology] = fig
+    return out
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if (len(argv) != 4 or argv[3] not in TOPOLOGIES or argv[0] not in TOPOLOGIES[argv[3]]
+            or argv[1] not in ("lockstep", "realtime") or not argv[2].isdigit()):
+        print(f"usage: python -m {__name__} ROLE lockstep|realtime SAMPLES graph|minimal; "
+              f"ROLE one of {', '.join(ROLES)}; got {' '.join(argv)!r}", file=sys.stderr)
+        return 2
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    serve(argv[0], argv[1], int(argv[2]), argv[3], out=lambda s: print(s, flush=True))
+    # no state worth a DDS teardown (which can hang, see node_tools.TEARDOWN_ALARM_S)
+    os._exit(0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
