@@ -28,6 +28,7 @@ plant_sim:
     duration_s: 0.0          # 0: the scenario's own length
     step_deadline: 1.0       # s wall a lockstep sample waits for its motor command
     realtime_factor: 1.0
+    realtime_delay: arrival  # realtime: a command acts when it arrived (fixed: at actuation_delay_s)
     scenario_balance_point: true
     hands_timeout: 0.5       # s wall: interactive hand forces older than this read 0 N
     ready_timeout: 60.0

@@ -36,6 +36,20 @@ def test_report_keys_and_values(rep):
     json.dumps(_jsonable(rep))  # serializable
 
 
+def test_delivered_loops_are_verified_at_every_delay_up_to_one_period(rep):
+    """plant_sim's realtime mode applies each command when it arrives, anywhere in the period:
+    the delivered loops and the cascade are checked at delays 0..T, not only the 5 ms budget."""
+    T = 1.0 / rep["config"]["rate_hz"]
+    for k in ("psi", "phi"):
+        by = rep["delivered"][k]["by_delay"]
+        assert [x["delay_s"] for x in by] == pytest.approx([i * T / 10 for i in range(11)])
+        assert all(x["all_stable"] and x["max_spectral_radius"] < 1.0 for x in by), k
+        pm = [x["worst_phase_margin_deg"] for x in by]
+        assert pm == sorted(pm, reverse=True) and pm[-1] > 0, k  # delay only eats phase
+    for lvl in ("balance", "velocity", "position"):
+        assert rep["cascade"]["grid_to_period"][lvl]["all_stable"] is True, lvl
+
+
 def test_table_has_the_issue_columns(rep):
     from twip_control.design.report import format_table
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from twip_bringup import launcher as L
+from twip_sim._cfg import load_sim_config
 
 
 def _twip(*args, env=None, **kw):
@@ -147,3 +148,21 @@ def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
     assert info["wall_s"] >= 0.97 * sim_s, info  # not faster than real time
     # every sample got either its command or was counted as a missed deadline
     assert info["latency_ms"]["n"] + info["missed_deadlines"] >= info["samples"]
+    # each command acted when it arrived (realtime_delay arrival), sample 0 (start-up) and the
+    # samples without their own command at actuation_delay_s
+    rec, _ = L.load_record(res.record)
+    fresh = (rec["cmd_fresh"] == 1.0) & (np.arange(len(rec["t"])) > 0)
+    assert fresh.sum() >= 40
+    np.testing.assert_array_equal(rec["applied_delay_s"][fresh],
+                                  np.minimum(rec["latency_s"][fresh], info["dt"]))
+    fixed = load_sim_config()["actuation_delay_s"]
+    assert np.all(rec["applied_delay_s"][~fresh] == fixed)
+    assert len(set(rec["applied_delay_s"][fresh])) > 1  # measured, not a constant
+
+
+def test_realtime_delay_fixed_applies_the_lockstep_delay(tmp_path):
+    res = L.run_graph("position_hold", "realtime", run_dir=tmp_path, duration_s=0.5,
+                      log=lambda line: None,
+                      node_overrides={"plant_sim": {"realtime_delay": "fixed"}})
+    rec, _ = L.load_record(res.record)
+    assert np.all(rec["applied_delay_s"] == load_sim_config()["actuation_delay_s"])

@@ -87,6 +87,23 @@ def test_actuation_delay(env):
         make(env, sim={"actuation_delay_s": 0.03})
 
 
+def test_a_per_sample_delay_acts_like_that_actuation_delay(env):
+    """apply_and_advance(..., delay_s=d) (plant_sim's realtime arrival) integrates exactly as a
+    plant configured with actuation_delay_s = d; outside [0, T] it is refused, naming it."""
+    fixed = make(env, psi0_deg=-3.0, noise=False, sim={"actuation_delay_s": 0.0071})
+    per_sample = make(env, psi0_deg=-3.0, noise=False)
+    assert per_sample.delay != 0.0071
+    for k, v in enumerate((2.0, -1.5, 3.0, 0.5)):
+        fixed.sample(k)
+        per_sample.sample(k)
+        fixed.apply_and_advance(v, v)
+        per_sample.apply_and_advance(v, v, delay_s=0.0071)
+        assert fixed.truth() == per_sample.truth()
+    for bad in (-1e-4, 0.0251):
+        with pytest.raises(SimConfigError, match=f"delay_s={bad!r}"):
+            per_sample.apply_and_advance(0.0, 0.0, delay_s=bad)
+
+
 def test_balance_point_is_the_static_equilibrium(env):
     """psi_imu = psi_model + delta: at psi_imu = delta with no voltage the robot stays upright;
     at psi_imu = 0 its centre of mass is behind the axle and it falls backwards."""

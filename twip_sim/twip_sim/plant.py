@@ -28,7 +28,7 @@ the same kernel integrates all plants, which is what the sweep uses.
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, NamedTuple
+from typing import Any, Mapping, NamedTuple, Optional
 
 import numpy as np
 
@@ -230,9 +230,18 @@ class PlantSimCore:
             x[:, M.V], x[:, M.X], x[:, M.Y], x[:, M.I_L], x[:, M.I_R])))
 
     # ------------------------------------------------------------------ actuation
-    def apply_and_advance(self, v_left, v_right) -> None:
+    def apply_and_advance(self, v_left, v_right, delay_s: Optional[float] = None) -> None:
         """Apply (V_l, V_r) at t_k + actuation_delay (clamped to the driver limit) and integrate
-        the model to t_k+1; the previous command acts until then."""
+        the model to t_k+1; the previous command acts until then.
+
+        ``delay_s``: this sample's delay instead of actuation_delay_s, in [0, T] (plant_sim's
+        realtime mode: the command's measured arrival)."""
+        delay = self.delay
+        if delay_s is not None:
+            delay = float(delay_s)
+            if not 0.0 <= delay <= self.dt:
+                raise SimConfigError(f"delay_s={delay_s!r}: outside [0, {self.dt:g}] s "
+                                     "(0 .. one control period)")
         IN = self._in
         vm = self.v_max
         if self.batch is None:
@@ -258,7 +267,7 @@ class PlantSimCore:
         else:
             snap = self._nosnap
         kern = advance_parallel if self.parallel else advance
-        kern(self.X, self.C, IN, self.lim, self.h, self.n_sub, self.delay, snap_at, snap)
+        kern(self.X, self.C, IN, self.lim, self.h, self.n_sub, delay, snap_at, snap)
         self._x1 = None
         self.k += 1
         if self.batch is None:

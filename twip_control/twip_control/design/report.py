@@ -61,6 +61,28 @@ def _weight_form(wc: dict) -> str:
     return f"{k:g} (s + {a:g})/((s - {p:g})({tc:g} s + 1))"
 
 
+def period_delays(rate_hz: float) -> list:
+    """Delays from 0 to one control period T in T/10 steps: every sample -> command delay a
+    realtime run applies (a command later than T is a missed deadline; plant_sim's realtime
+    mode applies each command at its arrival, docs/architecture.md "Time")."""
+    T = 1.0 / rate_hz
+    return [round(i * T / 10, 12) for i in range(11)]
+
+
+def _by_delay(num, den, d: LoopDesign, delays) -> list:
+    """Worst case over the plants for each delay separately: how the margins shrink with delay."""
+    out = []
+    for tau in delays:
+        r = discrete_sweep(num, den, d, [tau])
+        out.append({"delay_s": float(tau), "all_stable": r["all_stable"],
+                    "unstable_count": r["unstable_count"],
+                    "max_spectral_radius": r["max_spectral_radius"],
+                    "worst_margin": r["worst_margin"], "worst_disk_margin": r["worst_disk_margin"],
+                    "worst_gain_margin_db": r["worst_gain_margin_db"],
+                    "worst_phase_margin_deg": r["worst_phase_margin_deg"]})
+    return out
+
+
 def _loop_report(d: LoopDesign, grid_num, grid_den, delays, progress, grid=None) -> dict:
     Ks = d.Ks
     # ncfsyn ran on -G (negative feedback on G): Ks is a positive-feedback controller for -W G
@@ -93,6 +115,7 @@ def _loop_report(d: LoopDesign, grid_num, grid_den, delays, progress, grid=None)
         "b_max": float(d.b_max),
         "continuous": {"b": float(b_cont), **_cont_margins(d.plant, d.K_cont)},
         "discrete_nominal": {k: nominal[k] for k in keep[:-2]},
+        "by_delay": _by_delay(grid_num, grid_den, d, period_delays(d.rate_hz)),
     }
 
 
@@ -232,10 +255,15 @@ def build_report(plants: dict, cfg=None, progress: bool = True,
                                       speed_filter_tc_s=tc),
             }
             rep[key]["grid"]["plants"] = P
+            rep[key]["grid_to_period"] = cascade_check(
+                plants["pitch_modes"], dpsi.K_disc, kv, ki, kpp, period_delays(c["rate_hz"]),
+                margins=False, speed_filter_tc_s=tc)
             ok = all(v["all_stable"] for v in rep[key]["grid"].values() if isinstance(v, dict))
             _say(progress, f"  {key} (balance + velocity + position loops, C_v {kv:g} + {ki:g}/s, "
                            f"C_p {kpp:g}, speed filter {tc:g} s) on {P} plants "
-                           f"({time.perf_counter() - t0:.1f} s): all stable {ok}")
+                           f"({time.perf_counter() - t0:.1f} s): all stable {ok}; with delays "
+                           f"up to one period: all stable "
+                           f"{all(v['all_stable'] for v in rep[key]['grid_to_period'].values())}")
     rep["outer"] = {"C_v": {"kp": c["velocity"]["kp"], "ki": c["velocity"]["ki"],
                             "paper": "0.0335 (s + 1)/s, Eq. (15)",
                             "paper_kp": po["velocity"]["kp"], "paper_ki": po["velocity"]["ki"]},
@@ -338,6 +366,16 @@ def table_rows(rep: dict) -> list:
                        f"GM +{d['worst_gain_margin_db']:.1f} dB, PM {d['worst_phase_margin_deg']:.1f} deg",
                      f"max spectral radius {d['max_spectral_radius']:.6f}; worst plant "
                      + ", ".join(f"{k}={v:g}" for k, v in d["worst_plant"].items())))
+        by = d.get("by_delay")
+        if by:
+            rows.append((f"our {label} loop on all plants, delay 0..{by[-1]['delay_s'] * 1e3:g} ms",
+                         "-", ("all stable" if all(x["all_stable"] for x in by) else
+                               "UNSTABLE at " + ", ".join(f"{x['delay_s'] * 1e3:g}" for x in by
+                                                          if not x["all_stable"]) + " ms")
+                         + "; worst GM/PM at " + ", ".join(
+                             f"{x['delay_s'] * 1e3:g} ms +{x['worst_gain_margin_db']:.1f} dB/"
+                             f"{x['worst_phase_margin_deg']:.0f} deg" for x in by[::2]),
+                         "up to one control period: every delay a realtime run applies"))
     o = rep["outer"]
     for key, label, (kv, ki, kpp, tc) in (
             ("cascade_paper", "paper gains",
@@ -363,7 +401,11 @@ def table_rows(rep: dict) -> list:
                          f"discrete, linear (no saturation), delay 0..{D['psi']['delay_s'] * 1000:g} ms; all "
                          f"{cas['grid']['plants']} plants: "
                          + ("stable" if g["all_stable"] else f"{g['unstable_count']} unstable")
-                         + f", max spectral radius {g['max_spectral_radius']:.6f}"))
+                         + f", max spectral radius {g['max_spectral_radius']:.6f}"
+                         + ("" if "grid_to_period" not in cas else
+                            "; delay up to one period: " + (
+                                "stable" if cas["grid_to_period"][lvl]["all_stable"] else
+                                f"{cas['grid_to_period'][lvl]['unstable_count']} unstable"))))
     rows.append(("report wall time", "-", f"{rep['wall_s']:.1f} s", "budget 60 s"))
     return rows
 

@@ -11,7 +11,9 @@ Modes:
   after ``step_deadline`` s of wall time, counted as a missed deadline): deterministic and as
   fast as the graph computes.
 - ``realtime``: one sample per control period of wall time (scaled by ``realtime_factor``); a
-  command that has not arrived by the next tick is a missed deadline.
+  command that has not arrived by the next tick is a missed deadline. A command acts when it
+  arrived (``realtime_delay`` arrival: its measured latency in sim time, as on the robot) or at
+  ``actuation_delay`` (fixed); the record keeps it per sample (``applied_delay_s``).
 
 A sample without its own command re-applies the last fresh one only while it is younger than
 ``command_timeout_s`` (sim time), then 0 V: the MCU firmware's 100 ms watchdog
@@ -80,6 +82,10 @@ SPECS = [
               lo=1e-3, hi=60.0),
     ParamSpec("realtime_factor", 1.0, "realtime: simulated seconds per wall second",
               lo=0.01, hi=100.0),
+    ParamSpec("realtime_delay", "arrival", "realtime: apply each motor command when it arrived "
+              "(arrival: its measured sample-out -> command-in time, scaled to sim time, at most "
+              "one period, as the hardware would) or at actuation_delay_s as lockstep does (fixed)",
+              choices=("arrival", "fixed")),
     ParamSpec("scenario_balance_point", True, "use the scenario's balance point (as the offline "
               "simulator does) instead of balance_point_deg"),
     ParamSpec("hands_timeout", 0.5, "interactive: a hand force older than this (wall s) is "
@@ -306,13 +312,22 @@ class PlantSim(ShellNode):
         if not self.waiting or stamp != cv.sample_stamp_ns(self.k, self.period_ns):
             self.count("device_motor_cmd.unexpected_stamp")
             return
-        self.rec.set(self.k, "latency_s", time.perf_counter() - self.t_sent)
+        latency = time.perf_counter() - self.t_sent
+        self.rec.set(self.k, "latency_s", latency)
         if self.p["mode"] == "lockstep":
             self._advance(vl, vr)
         elif self.k == 0:
             self._begin_pacing(vl, vr, fresh=True)
         else:
-            self.cmd_for_k = (vl, vr)
+            self.cmd_for_k = (vl, vr, self._arrival_delay(latency))
+
+    def _arrival_delay(self, latency_wall_s: float):
+        """Realtime, ``realtime_delay`` arrival: this sample's delay for the plant, the wall time
+        from the sample leaving to its command arriving, scaled to sim time (at most one period:
+        a later command is a miss); None (actuation_delay_s) for ``fixed``."""
+        if self.p["realtime_delay"] != "arrival":
+            return None
+        return min(max(latency_wall_s * self.p["realtime_factor"], 0.0), self.dt)
 
     def _begin_pacing(self, vl, vr, fresh):
         """Realtime: apply sample 0's command now and pace the rest on a timer of the period,
@@ -351,14 +366,16 @@ class PlantSim(ShellNode):
         else:
             self._advance(*self.cmd_for_k)
 
-    def _advance(self, vl, vr, fresh=True):
+    def _advance(self, vl, vr, delay_s=None, fresh=True):
+        """Apply (vl, vr) to sample k (at t_k + delay_s, default actuation_delay_s) and move on."""
         self.waiting = False
         k = self.k
         if fresh:
             self.fresh_cmd = (k * self.dt, vl, vr)
-        self.rec.set_many(k, {"v_left": vl, "v_right": vr, "cmd_fresh": 1.0 if fresh else 0.0})
+        self.rec.set_many(k, {"v_left": vl, "v_right": vr, "cmd_fresh": 1.0 if fresh else 0.0,
+                              "applied_delay_s": self.core.delay if delay_s is None else delay_s})
         self.last_cmd = (vl, vr)
-        self.core.apply_and_advance(vl, vr)
+        self.core.apply_and_advance(vl, vr, delay_s)
         self.k += 1
         self.tick_diagnostics(cv.sample_stamp_ns(k, self.period_ns))
         if self.k >= self.n:
@@ -441,8 +458,9 @@ _REC_KEYS = ("t", "v_left", "v_right", "psi", "dpsi", "v", "p", "phi", "x", "y",
              "f_r_true", "cmd_fresh") + _STATE_KEYS
 # wall-clock columns (not simulation results; the lockstep == offline comparisons skip them):
 # latency_s = sample out -> its command in (NaN: no command), sent_wall_s = time.perf_counter()
-# (CLOCK_MONOTONIC) when the sample left
-_TIMING_KEYS = ("latency_s", "sent_wall_s")
+# (CLOCK_MONOTONIC) when the sample left, applied_delay_s = when in the period its command acted
+# (sim s after t_k; realtime_delay arrival: the measured arrival; else actuation_delay_s)
+_TIMING_KEYS = ("latency_s", "sent_wall_s", "applied_delay_s")
 
 
 def main(args=None) -> int:
