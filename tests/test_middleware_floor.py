@@ -16,6 +16,7 @@ def _contract_names(names_and_types):
 
 def test_the_skeleton_has_the_real_graphs_topics_per_node(tmp_path):
     import rclpy
+    from rclpy._rclpy_pybind11 import NodeNameNonExistentError
     result = {}
 
     def run():
@@ -38,10 +39,16 @@ def test_the_skeleton_has_the_real_graphs_topics_per_node(tmp_path):
         while th.is_alive() and time.monotonic() - t0 < 120:
             present = set(node.get_node_names())
             for name in F.ROLES:
-                if name in present:
-                    subs, pubs = real.setdefault(name, (set(), set()))
-                    subs |= _contract_names(node.get_subscriber_names_and_types_by_node(name, "/"))
-                    pubs |= _contract_names(node.get_publisher_names_and_types_by_node(name, "/"))
+                if name not in present:
+                    continue
+                try:  # a node seen a moment ago may have left the graph since
+                    s_now = node.get_subscriber_names_and_types_by_node(name, "/")
+                    p_now = node.get_publisher_names_and_types_by_node(name, "/")
+                except NodeNameNonExistentError:
+                    continue
+                subs, pubs = real.setdefault(name, (set(), set()))
+                subs |= _contract_names(s_now)
+                pubs |= _contract_names(p_now)
             time.sleep(0.05)
     finally:
         th.join(timeout=120)
