@@ -148,16 +148,19 @@ def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
     assert info["wall_s"] >= 0.97 * sim_s, info  # not faster than real time
     # every sample got either its command or was counted as a missed deadline
     assert info["latency_ms"]["n"] + info["missed_deadlines"] >= info["samples"]
-    # each command acted when it arrived (realtime_delay arrival), sample 0 (start-up) and the
-    # samples without their own command at actuation_delay_s
+    # each command acted when it arrived (realtime_delay arrival): after its sample's instant,
+    # so no sooner than the sample left plant_sim, and within the period (realtime_factor 1:
+    # wall s = sim s); sample 0 (start-up) and samples without their own command at
+    # actuation_delay_s
     rec, _ = L.load_record(res.record)
     fresh = (rec["cmd_fresh"] == 1.0) & (np.arange(len(rec["t"])) > 0)
     assert fresh.sum() >= 40
-    np.testing.assert_array_equal(rec["applied_delay_s"][fresh],
-                                  np.minimum(rec["latency_s"][fresh], info["dt"]))
+    applied, lat = rec["applied_delay_s"][fresh], rec["latency_s"][fresh]
+    assert np.all(applied >= lat) and np.all(applied <= info["dt"]), (applied, lat)
+    assert np.median(applied - lat) < 0.005  # plant_sim's own step before the sample left
     fixed = load_sim_config()["actuation_delay_s"]
     assert np.all(rec["applied_delay_s"][~fresh] == fixed)
-    assert len(set(rec["applied_delay_s"][fresh])) > 1  # measured, not a constant
+    assert len(set(applied)) > 1  # measured, not a constant
 
 
 def test_realtime_delay_fixed_applies_the_lockstep_delay(tmp_path):

@@ -1,70 +1,74 @@
 """The middleware-floor skeleton (twip_bringup.middleware_floor): its processes have the real
-graph's topics, and it answers every lockstep sample. Its speed is `twip bench --only floor`'s
+graph's endpoints, and it answers every lockstep sample. Its speed is `twip bench --only floor`'s
 figure, not asserted here."""
+import collections
 import threading
 import time
+
+import pytest
 
 from twip_bringup import launcher as L
 from twip_bringup import middleware_floor as F
 from twip_msgs_py import contract
 
 
-def _contract_names(names_and_types):
-    known = {t.name for t in contract.TOPICS.values()}
-    return {name for name, _types in names_and_types if name in known}
-
-
-def test_the_skeleton_has_the_real_graphs_topics_per_node(tmp_path):
+def _endpoints_while(run, names):
+    """{node: Counter of (pub|sub, topic, type, reliability, durability)} of the contract topics,
+    the most of each seen while ``run()`` goes on in a thread (a node creates its endpoints one
+    by one while it starts and destroys them when it stops)."""
     import rclpy
-    from rclpy._rclpy_pybind11 import NodeNameNonExistentError
     result = {}
 
-    def run():
+    def target():
         try:
-            result["run"] = L.run_graph("walk_assist", "lockstep", run_dir=tmp_path,
-                                        duration_s=10.0, log=lambda line: None)
+            result["run"] = run()
         except Exception as e:  # noqa: BLE001 - reported by the assertion below
             result["error"] = e
 
-    th = threading.Thread(target=run, daemon=True)
+    th = threading.Thread(target=target, daemon=True)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    real = {}
+    seen = collections.defaultdict(collections.Counter)
     try:
-        node = rclpy.create_node("floor_topology_probe", context=ctx)
+        node = rclpy.create_node("floor_endpoint_probe", context=ctx)
         th.start()
         t0 = time.monotonic()
-        # the union over the run: a node creates its endpoints while it starts, one by one,
-        # and destroys them when it stops
         while th.is_alive() and time.monotonic() - t0 < 120:
-            present = set(node.get_node_names())
-            for name in F.ROLES:
-                if name not in present:
-                    continue
-                try:  # a node seen a moment ago may have left the graph since
-                    s_now = node.get_subscriber_names_and_types_by_node(name, "/")
-                    p_now = node.get_publisher_names_and_types_by_node(name, "/")
-                except NodeNameNonExistentError:
-                    continue
-                subs, pubs = real.setdefault(name, (set(), set()))
-                subs |= _contract_names(s_now)
-                pubs |= _contract_names(p_now)
+            now = collections.defaultdict(collections.Counter)
+            for t in contract.TOPICS.values():
+                for side, infos in (("pub", node.get_publishers_info_by_topic(t.name)),
+                                    ("sub", node.get_subscriptions_info_by_topic(t.name))):
+                    for i in infos:
+                        if i.node_name in names:
+                            now[i.node_name][(side, t.name, i.topic_type,
+                                              i.qos_profile.reliability.name,
+                                              i.qos_profile.durability.name)] += 1
+            for n, c in now.items():
+                seen[n] |= c
             time.sleep(0.05)
     finally:
         th.join(timeout=120)
         rclpy.shutdown(context=ctx)
     assert "error" not in result, result.get("error")
-    assert set(real) == set(F.ROLES), f"not seen: {set(F.ROLES) - set(real)}"
+    return dict(seen)
+
+
+def test_the_skeleton_has_the_real_graphs_endpoints_per_node(tmp_path):
+    names = set(F.ROLES)
+    real = _endpoints_while(lambda: L.run_graph("walk_assist", "lockstep", run_dir=tmp_path,
+                                                duration_s=10.0, log=lambda line: None), names)
+    skeleton = _endpoints_while(lambda: F.run("lockstep", 600), names)
+    assert set(real) == names and set(skeleton) == names
+    for name in sorted(names):
+        extra, missing = skeleton[name] - real[name], real[name] - skeleton[name]
+        assert not extra and not missing, f"{name}: skeleton has {dict(extra)} more and " \
+                                          f"{dict(missing)} fewer endpoints than the real node"
+    # and ROLES says what the skeleton does: each awaited/newest key subscribed, output published
     for name, role in F.ROLES.items():
-        subs = {contract.topic(k).name for k in role.awaited + role.newest}
-        if role.sim_time:
-            subs.add(contract.topic("clock").name)
-        pubs = {contract.topic(k).name for k in role.outputs + role.events + ("diagnostics",)}
-        assert subs == real[name][0], f"{name} subscribes to: skeleton {subs}, real {real[name][0]}"
-        assert pubs == real[name][1], f"{name} publishes: skeleton {pubs}, real {real[name][1]}"
-
-
-import pytest  # noqa: E402
+        subs = {k[1] for k in skeleton[name] if k[0] == "sub"}
+        pubs = {k[1] for k in skeleton[name] if k[0] == "pub"}
+        assert {contract.topic(k).name for k in role.awaited + role.newest} <= subs, name
+        assert {contract.topic(k).name for k in role.outputs + role.events} <= pubs, name
 
 
 @pytest.mark.parametrize("topology", ["graph", "minimal"])
@@ -87,8 +91,9 @@ def test_the_skeleton_refuses_bad_arguments_naming_them():
         F.run("lockstep", 5)
     with pytest.raises(ValueError, match="topology='ring'"):
         F.run("lockstep", 100, "ring")
-    assert F.main(["no_such_node", "lockstep", "10", "graph"]) == 2
-    assert F.main(["safety_supervisor", "lockstep", "10", "minimal"]) == 2
+    assert F.main(["no_such_node", "lockstep", "100", "graph"]) == 2
+    assert F.main(["safety_supervisor", "lockstep", "100", "minimal"]) == 2
+    assert F.main(["mixer", "lockstep", "20", "graph"]) == 2  # not more than the warm-up
 
 
 def test_the_minimal_skeleton_is_the_graphs_control_path():
@@ -98,3 +103,10 @@ def test_the_minimal_skeleton_is_the_graphs_control_path():
         full = F.ROLES[name]
         assert set(role.awaited) <= set(full.awaited) and set(role.outputs) <= set(full.outputs)
         assert role.sim_time == full.sim_time
+
+
+def test_skeleton_messages_are_the_converters_and_carry_the_stamp():
+    for key in {k for r in F.ROLES.values() for k in r.outputs} | {"diagnostics"}:
+        m = F.stamp(key, F.sample_msg(key), 1_234_567_890_123)
+        assert isinstance(m, contract.topic(key).msg_class())
+        assert F.stamp_ns_of(key, m) == 1_234_567_890_123

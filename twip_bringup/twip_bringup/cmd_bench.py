@@ -4,7 +4,8 @@ Benchmarks, not tests: they take minutes, depend on the machine's load, and prin
 measured against the target, with a pass/fail column. ``--json`` gives the numbers under the
 keys the issues name: {latency_ms: {p50, p99}, lockstep_rtf, startup_s, cpu_percent: {node: %},
 missed_deadlines, offline_rtf, sweep_s, design_s, ...} and ``middleware_floor`` (the same
-graph with no work in it: {lockstep_rtf, latency_ms}, twip_bringup.middleware_floor); ``--soak`` adds the issue-6 soak
+graph with no work in it, a reference and not a target: {lockstep_rtf, latency_ms, minimal},
+twip_bringup.middleware_floor); ``--soak`` adds the issue-6 soak
 (``soak``: missed deadlines, RSS slope per node, bag intact), alone unless ``--only`` is given.
 """
 from __future__ import annotations
@@ -24,14 +25,6 @@ TARGETS = [
     ("latency_ms.p99", "<= 3 ms (issue 5: sensor -> command, realtime)", lambda v: v <= 3.0),
     ("lockstep_rtf", ">= 20x real time (issue 5: walk_assist lockstep)", lambda v: v >= 20.0),
     ("startup_s", "<= 5 s (issue 5: graph start-up)", lambda v: v <= 5.0),
-    ("middleware_floor.latency_ms.p99", "<= 3 ms (issue 5's p99, for the no-work skeleton graph)",
-     lambda v: v <= 3.0),
-    ("middleware_floor.lockstep_rtf", ">= 20x (issue 5's lockstep, for the no-work skeleton)",
-     lambda v: v >= 20.0),
-    ("middleware_floor.minimal.latency_ms.p99", "<= 3 ms (issue 5's p99, minimal no-work graph)",
-     lambda v: v <= 3.0),
-    ("middleware_floor.minimal.lockstep_rtf", ">= 20x (issue 5's lockstep, minimal no-work graph)",
-     lambda v: v >= 20.0),
     ("missed_deadlines", "0 (issue 5: realtime run)", lambda v: v == 0),
     ("soak.missed_deadlines", "0 (issue 6: realtime walk-assist soak)", lambda v: v == 0),
     ("soak.balanced", "true (issue 6: balanced through the soak)", lambda v: v is True),
@@ -47,7 +40,8 @@ REALTIME_MAX_S = 1e7  # plant_sim's duration_s parameter range (twip_sim.nodes.p
 
 def add_parser(sub):
     from twip_bringup import cli_types as T
-    p = sub.add_parser("bench", help="measure the speed targets (design, offline sim, sweep, graph)")
+    p = sub.add_parser("bench", help="measure the speed targets (design, offline sim, sweep, "
+                                     "graph) and the middleware floor")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--only", choices=PARTS, action="append",
                    help="run only these parts (repeatable; default: all). floor: the "
@@ -162,7 +156,8 @@ def run(args) -> int:
                 print(f"middleware floor, {name} with no work ({f['processes']} processes): "
                       f"lockstep {f['lockstep_rtf']:.1f}x, realtime p50 "
                       f"{f['latency_ms']['p50']:.2f} / p99 {f['latency_ms']['p99']:.2f} ms")
-            print("(a target the floor misses is out of reach for any node code on this machine)")
+            print("(reference figures, not targets: what the processes and messages cost with no "
+                  "work in them; a graph target the floor misses is out of reach here)")
         if figures.get("machine_stalls"):
             from twip_bringup.stall_probe import summary_line
             print(summary_line(figures["machine_stalls"], figures.get("missed_attribution")))

@@ -238,6 +238,12 @@ class Graph:
             if f:
                 f.close()
 
+    def drain_output(self, name: str, timeout: float = 5.0) -> None:
+        """Wait until ``name``'s output (an exited process) has been read and forwarded."""
+        th = self._forwarders.get(name)
+        if th is not None:
+            th.join(timeout=timeout)
+
     def pids(self) -> dict:
         return {n: p.pid for n, p in self.procs.items()}
 

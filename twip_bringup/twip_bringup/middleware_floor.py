@@ -30,87 +30,118 @@ from twip_msgs_py import contract
 
 PERIOD_NS = int(round(1e9 / contract.CONTROL_RATE_HZ))
 RESULT_MARK = "floor result: "  # plant_sim's line with the JSON figures
-SAFETY_VALUES = 14  # key/values of a /safety/state message (docs/topics.md lists them)
 LOCKSTEP_DEADLINE_S = 0.25  # a lockstep sample unanswered this long counts as lost
 WARMUP = 20  # first samples left out of the latency figures (caches, first matches)
+# plant_sim publishes /clock, then starts the sample's clock (its `sent` time) and publishes the
+# device readings, handrail first (the longest chain); the ground truth goes out last
+PLANT_OUTPUTS = ("clock", "device_handrail", "device_imu", "device_encoders", "ground_truth")
 
 
 @dataclasses.dataclass(frozen=True)
 class Role:
-    """One process of the skeleton: contract keys it pairs per sample, subscribes to without
-    waiting (newest value or event topics), and publishes per sample (in the real node's order)."""
+    """One process of the skeleton, as the real node: ``stages`` ((awaited keys, outputs), ...)
+    fire in order per sample stamp, each when its keys of that stamp are in and the stage before
+    it has fired (the cascade: odometry on IMU + wheels, then the voltage on the intent);
+    ``newest``: subscriptions it does not wait for (newest value, event topics)."""
 
-    awaited: tuple
-    newest: tuple
-    outputs: tuple
+    stages: tuple
+    newest: tuple = ()
     sim_time: bool = True
     events: tuple = ()  # publishers the real node has for event topics (never per sample)
     diagnostics: bool = True  # publishes /diagnostics at 1 Hz, as every node of the graph
 
+    @property
+    def awaited(self) -> tuple:
+        return tuple(k for keys, _ in self.stages for k in keys)
+
+    @property
+    def outputs(self) -> tuple:
+        return tuple(k for _, outs in self.stages for k in outs)
+
+
+def _one(awaited, outputs, **kw) -> Role:
+    return Role(((tuple(awaited), tuple(outputs)),), **kw)
+
 
 ROLES = {
-    "plant_sim": Role(("device_motor_cmd",),
-                      ("cascade_state", "diagnostics"),
-                      ("clock", "device_imu", "device_encoders", "device_handrail",
-                       "ground_truth"), sim_time=False, events=("goal",)),
-    "imu_driver": Role(("device_imu",), (), ("imu",)),
-    "encoder_driver": Role(("device_encoders",), (), ("joint_states",)),
-    "force_driver": Role(("device_handrail",), (), ("handrail_left", "handrail_right")),
-    "handrail_intent": Role(("handrail_left", "handrail_right"), ("odom", "goal"), ("intent",)),
-    "cascade": Role(("imu", "joint_states", "intent"), ("safety_state",),
-                    ("odom", "balance_voltage", "cascade_state")),
-    "steering": Role(("imu", "intent"), ("safety_state",), ("steering_voltage",)),
-    "mixer": Role(("balance_voltage", "steering_voltage", "safety_state"), (),
-                  ("device_motor_cmd",)),
-    "safety_supervisor": Role(("imu", "joint_states", "handrail_left", "handrail_right",
-                               "intent"), ("odom", "estop"), ("safety_state",)),
+    "plant_sim": _one(("device_motor_cmd",), PLANT_OUTPUTS, newest=("cascade_state", "diagnostics"),
+                      sim_time=False, events=("goal",)),
+    "imu_driver": _one(("device_imu",), ("imu",)),
+    "encoder_driver": _one(("device_encoders",), ("joint_states",)),
+    "force_driver": _one(("device_handrail",), ("handrail_left", "handrail_right")),
+    "handrail_intent": _one(("handrail_left", "handrail_right"), ("intent",),
+                            newest=("odom", "goal")),
+    "cascade": Role(((("imu", "joint_states"), ("odom",)),
+                     (("intent",), ("balance_voltage", "cascade_state"))),
+                    newest=("safety_state",)),
+    "steering": _one(("imu", "intent"), ("steering_voltage",), newest=("safety_state",)),
+    "mixer": _one(("balance_voltage", "steering_voltage", "safety_state"), ("device_motor_cmd",)),
+    # its own /clock subscription besides the time source's (input-timeout stall detection)
+    "safety_supervisor": _one(("imu", "joint_states", "handrail_left", "handrail_right",
+                               "intent"), ("safety_state",), newest=("odom", "estop", "clock")),
 }
-
 
 # The fewest processes and messages issue 5 allows: its nodes (no supervisor, issue 6), each
 # sample's control path only (no odometry, cascade state, ground truth, diagnostics), /clock.
 MINIMAL_ROLES = {
-    "plant_sim": Role(("device_motor_cmd",), (), ("clock", "device_imu", "device_encoders",
-                                                   "device_handrail"), sim_time=False,
+    "plant_sim": _one(("device_motor_cmd",), PLANT_OUTPUTS[:-1], sim_time=False,
                       diagnostics=False),
-    "imu_driver": Role(("device_imu",), (), ("imu",), diagnostics=False),
-    "encoder_driver": Role(("device_encoders",), (), ("joint_states",), diagnostics=False),
-    "force_driver": Role(("device_handrail",), (), ("handrail_left", "handrail_right"),
+    "imu_driver": _one(("device_imu",), ("imu",), diagnostics=False),
+    "encoder_driver": _one(("device_encoders",), ("joint_states",), diagnostics=False),
+    "force_driver": _one(("device_handrail",), ("handrail_left", "handrail_right"),
                          diagnostics=False),
-    "handrail_intent": Role(("handrail_left", "handrail_right"), (), ("intent",),
-                            diagnostics=False),
-    "cascade": Role(("imu", "joint_states", "intent"), (), ("balance_voltage",),
-                    diagnostics=False),
-    "steering": Role(("imu", "intent"), (), ("steering_voltage",), diagnostics=False),
-    "mixer": Role(("balance_voltage", "steering_voltage"), (), ("device_motor_cmd",),
+    "handrail_intent": _one(("handrail_left", "handrail_right"), ("intent",), diagnostics=False),
+    "cascade": _one(("imu", "joint_states", "intent"), ("balance_voltage",), diagnostics=False),
+    "steering": _one(("imu", "intent"), ("steering_voltage",), diagnostics=False),
+    "mixer": _one(("balance_voltage", "steering_voltage"), ("device_motor_cmd",),
                   diagnostics=False),
 }
 TOPOLOGIES = {"graph": ROLES, "minimal": MINIMAL_ROLES}
 
 
-def sample_msg(key: str, stamp_ns: int):
-    """A message of ``key``'s type stamped ``stamp_ns``, with the real messages' array sizes."""
-    t = contract.topic(key)
-    m = t.msg_class()()
-    sec, nsec = divmod(stamp_ns, 10**9)
-    if key == "clock":
-        m.clock.sec, m.clock.nanosec = sec, nsec
-        return m
-    m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
-    m.header.frame_id = t.frame_id
-    if t.msg_type.endswith("/JointState"):
-        m.name = (["psi_ref", "v_ref", "p_ref", "p", "v"] if key == "cascade_state"
-                  else list(contract.WHEEL_JOINTS))
-        n = len(m.name)
-        m.position, m.velocity, m.effort = [0.1] * n, [0.2] * n, [0.3] * n
-    elif t.msg_type.endswith("/DiagnosticArray"):
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-        st = DiagnosticStatus(name="safety_supervisor", message="RUN: ok", hardware_id="twip")
-        st.values = [KeyValue(key=f"value_{i}", value="0.025000") for i in range(SAFETY_VALUES)]
-        m.status = [st]
-    elif t.msg_type.endswith("/Odometry"):
-        m.child_frame_id = contract.FRAME_BASE
-    return m
+def sample_msg(key: str):
+    """A message of ``key`` as the real node builds it (the contract's converters, so the same
+    fields, sizes and strings go over the wire), stamped 0: ``stamp`` sets the sample's stamp."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from twip_msgs_py import convert as cv
+    ok = DiagnosticStatus.OK
+    q, w, a = (0.0, 0.01, 0.0, 0.99995), (0.0, 0.1, 0.0), (0.1, 0.0, 9.81)
+    odom = cv.OdomSample(0, 0.1, 0.0, 0.0, 0.3, 0.0, 0.01, 0.0)
+    build = {
+        "clock": lambda: cv.clock_to_msg(0),
+        "device_imu": lambda: cv.imu_to_msg(0, q, w, a, key="device_imu"),
+        "device_encoders": lambda: cv.joints_to_msg("device_encoders", 0, position=(1024.0, 3072.0)),
+        "device_handrail": lambda: cv.joints_to_msg("device_handrail", 0, effort=(512.0, 498.0)),
+        "ground_truth": lambda: cv.odom_to_msg("ground_truth", odom),
+        "imu": lambda: cv.imu_to_msg(0, q, w, a),
+        "joint_states": lambda: cv.joints_to_msg("joint_states", 0, position=(1.0, 2.0),
+                                                 velocity=(0.5, 0.5)),
+        "handrail_left": lambda: cv.force_to_msg("handrail_left", 0, 7.5),
+        "handrail_right": lambda: cv.force_to_msg("handrail_right", 0, 7.5),
+        "intent": lambda: cv.intent_to_msg(cv.IntentSample(0, 0.1, 0.0)),
+        "odom": lambda: cv.odom_to_msg("odom", odom),
+        "balance_voltage": lambda: cv.voltage_to_msg("balance_voltage", 0, 1.5),
+        "cascade_state": lambda: cv.cascade_state_to_msg(0, (0.01, 0.3, 0.0, 0.1, 0.3)),
+        "steering_voltage": lambda: cv.voltage_to_msg("steering_voltage", 0, -0.2),
+        "device_motor_cmd": lambda: cv.motor_cmd_to_msg(0, 1.6, 1.4),
+        # the supervisor's 20 key/values (SupervisorOutput.as_dict + the node's own)
+        "safety_state": lambda: cv.diagnostics_to_msg(0, "safety_supervisor", ok, "walking: ok", {
+            "state": "walking", "motors_enabled": True, "outer_loops_enabled": True,
+            "speed_scale": 1.0, "stop_request": False, "stop_category": -1, "standstill": False,
+            "reason": "ok", "refused": "", "transitions": "", "sample": 1234, "v_ff": 0.0,
+            "yaw_rate_ff": 0.0, "hands_on": True, "imu_age_s": 0.004, "encoder_age_s": 0.004,
+            "force_age_s": 0.004, "estop": False, "estop_topic": False, "estop_latch": False}),
+        "diagnostics": lambda: cv.diagnostics_to_msg(0, "node", ok, "ok", {
+            f"input_{i}.received": 1000 for i in range(8)}),
+    }
+    return build[key]()
+
+
+def stamp(key: str, msg, stamp_ns: int):
+    s = msg.clock if key == "clock" else msg.header.stamp
+    s.sec, s.nanosec = divmod(stamp_ns, 10**9)
+    return msg
 
 
 def stamp_ns_of(key: str, msg) -> int:
@@ -131,7 +162,7 @@ def serve(role: str, mode: str, samples: int, topology: str = "graph",
     import rclpy
     from rclpy.parameter import Parameter
 
-    from twip_msgs_py.node_tools import make_executor
+    from twip_msgs_py.node_tools import make_executor, quiet_gc
     from twip_msgs_py.qos import qos_profile
     roles = TOPOLOGIES[topology]
     r = roles[role]
@@ -147,35 +178,47 @@ def serve(role: str, mode: str, samples: int, topology: str = "graph",
     for key in r.events:
         node.create_publisher(*endpoint(key))
     diag = node.create_publisher(*endpoint("diagnostics"))
-    pending: dict = {}  # stamp -> awaited keys seen
+    msgs = {k: sample_msg(k) for k in r.outputs + ("diagnostics",)}  # built once, restamped
+    pending: dict = {}  # stamp -> [keys seen, stages fired]
     sent: dict = {}  # plant_sim: stamp -> perf_counter when it left, until answered
     lat: list = []
     state = {"next": PERIOD_NS, "last": samples * PERIOD_NS, "lost": 0}
 
-    def emit(k_ns):
-        for key in r.outputs:
-            pubs[key].publish(sample_msg(key, k_ns))
+    def publish(keys, k_ns):
+        for key in keys:
+            pubs[key].publish(stamp(key, msgs[key], k_ns))
+
+    def diagnostics(k_ns):
         if r.diagnostics and k_ns % 10**9 == 0:  # the nodes' 1 Hz /diagnostics
-            diag.publish(sample_msg("diagnostics", k_ns))
+            diag.publish(stamp("diagnostics", msgs["diagnostics"], k_ns))
 
     def send_next() -> bool:
         k_ns = state["next"]
         if k_ns > state["last"]:
             return False
         state["next"] += PERIOD_NS
-        sent[k_ns] = time.perf_counter()
-        emit(k_ns)
+        publish(r.outputs[:1], k_ns)  # /clock
+        sent[k_ns] = time.perf_counter()  # the sample leaves (plant_sim's t_sent)
+        publish(r.outputs[1:], k_ns)
+        diagnostics(k_ns)
         return True
 
     def on(key, msg):
         k = stamp_ns_of(key, msg)
-        got = pending.setdefault(k, set())
-        got.add(key)
-        if len(got) < len(r.awaited):
+        seen, fired = pending.setdefault(k, [set(), 0])
+        seen.add(key)
+        while fired < len(r.stages) and seen.issuperset(r.stages[fired][0]):
+            if role != "plant_sim":
+                publish(r.stages[fired][1], k)
+            fired += 1
+        if fired < len(r.stages):
+            pending[k][1] = fired
+            if len(pending) > 100:  # inputs of samples whose other inputs were lost
+                del pending[min(pending)]
             return
         del pending[k]
         if role != "plant_sim":
-            emit(k)
+            diagnostics(k)
         elif k in sent:
             lat.append(time.perf_counter() - sent.pop(k))
             if mode == "lockstep":
@@ -191,6 +234,7 @@ def serve(role: str, mode: str, samples: int, topology: str = "graph",
         subscribe(key, lambda m: None)
     ex = make_executor()
     ex.add_node(node)
+    quiet_gc()  # as run_node does in every node
     if role != "plant_sim":
         from rclpy.executors import ExternalShutdownException
         try:
@@ -265,7 +309,7 @@ def run(mode: str, samples: int, topology: str = "graph",
             code = g.wait_exit("plant_sim", timeout=timeout_s)
         except L.NodeDied as e:
             raise RuntimeError(f"middleware floor ({mode}): {e}; last lines: {e.tail}") from None
-        g._forwarders["plant_sim"].join(timeout=5.0)
+        g.drain_output("plant_sim")
     if code != 0 or not found:
         raise RuntimeError(f"middleware floor ({mode}): plant_sim exited {code} without a result; "
                            f"last lines: {list(g.tails.get('plant_sim', ()))}")
@@ -296,9 +340,11 @@ def floor(lockstep_samples: int = 2000, realtime_samples: int = 800,
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if (len(argv) != 4 or argv[3] not in TOPOLOGIES or argv[0] not in TOPOLOGIES[argv[3]]
-            or argv[1] not in ("lockstep", "realtime") or not argv[2].isdigit()):
+            or argv[1] not in ("lockstep", "realtime") or not argv[2].isdigit()
+            or int(argv[2]) <= WARMUP):
         print(f"usage: python -m {__name__} ROLE lockstep|realtime SAMPLES graph|minimal; "
-              f"ROLE one of {', '.join(ROLES)}; got {' '.join(argv)!r}", file=sys.stderr)
+              f"ROLE one of {', '.join(ROLES)}, SAMPLES > {WARMUP}; got {' '.join(argv)!r}",
+              file=sys.stderr)
         return 2
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     serve(argv[0], argv[1], int(argv[2]), argv[3], out=lambda s: print(s, flush=True))

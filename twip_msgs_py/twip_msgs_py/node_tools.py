@@ -494,7 +494,7 @@ def run_node(factory: Callable[[], ShellNode], args=None) -> int:
             return 2
         executor = make_executor()
         executor.add_node(node)
-        _quiet_gc()
+        quiet_gc()
         while not stop and not getattr(node, "done", False):
             executor.spin_once(timeout_sec=0.05)
     finally:
@@ -547,7 +547,7 @@ def _teardown(executor, node) -> None:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
 
 
-def _quiet_gc() -> None:
+def quiet_gc() -> None:
     """After start-up: move every object built so far out of the collector's reach and collect
     the young generation less often. Why: a full collection scans every live object (numpy,
     the rclpy types, the controller designs), a pause of milliseconds that lands on a

@@ -11,9 +11,10 @@ Modes:
   after ``step_deadline`` s of wall time, counted as a missed deadline): deterministic and as
   fast as the graph computes.
 - ``realtime``: one sample per control period of wall time (scaled by ``realtime_factor``); a
-  command that has not arrived by the next tick is a missed deadline. A command acts when it
-  arrived (``realtime_delay`` arrival: its measured latency in sim time, as on the robot) or at
-  ``actuation_delay`` (fixed); the record keeps it per sample (``applied_delay_s``).
+  command that has not arrived by the next tick, or more than one period after its sample's
+  instant, is a missed deadline (the previous one is held). A command acts when it arrived
+  (``realtime_delay`` arrival: the wall time from its sample's instant, in sim time, as on the
+  robot) or at ``actuation_delay`` (fixed); the record keeps it per sample (``applied_delay_s``).
 
 A sample without its own command re-applies the last fresh one only while it is younger than
 ``command_timeout_s`` (sim time), then 0 V: the MCU firmware's 100 ms watchdog
@@ -83,8 +84,8 @@ SPECS = [
     ParamSpec("realtime_factor", 1.0, "realtime: simulated seconds per wall second",
               lo=0.01, hi=100.0),
     ParamSpec("realtime_delay", "arrival", "realtime: apply each motor command when it arrived "
-              "(arrival: its measured sample-out -> command-in time, scaled to sim time, at most "
-              "one period, as the hardware would) or at actuation_delay_s as lockstep does (fixed)",
+              "(arrival: the wall time from its sample's instant, scaled to sim time, as the "
+              "hardware would) or at actuation_delay_s as lockstep does (fixed)",
               choices=("arrival", "fixed")),
     ParamSpec("scenario_balance_point", True, "use the scenario's balance point (as the offline "
               "simulator does) instead of balance_point_deg"),
@@ -312,22 +313,21 @@ class PlantSim(ShellNode):
         if not self.waiting or stamp != cv.sample_stamp_ns(self.k, self.period_ns):
             self.count("device_motor_cmd.unexpected_stamp")
             return
-        latency = time.perf_counter() - self.t_sent
-        self.rec.set(self.k, "latency_s", latency)
+        now = time.perf_counter()
+        self.rec.set(self.k, "latency_s", now - self.t_sent)
         if self.p["mode"] == "lockstep":
             self._advance(vl, vr)
         elif self.k == 0:
             self._begin_pacing(vl, vr, fresh=True)
         else:
-            self.cmd_for_k = (vl, vr, self._arrival_delay(latency))
-
-    def _arrival_delay(self, latency_wall_s: float):
-        """Realtime, ``realtime_delay`` arrival: this sample's delay for the plant, the wall time
-        from the sample leaving to its command arriving, scaled to sim time (at most one period:
-        a later command is a miss); None (actuation_delay_s) for ``fixed``."""
-        if self.p["realtime_delay"] != "arrival":
-            return None
-        return min(max(latency_wall_s * self.p["realtime_factor"], 0.0), self.dt)
+            # sim seconds from the sample's instant t_k (its wall due time: plant_sim's own
+            # integration and any lateness of its tick count, as sensors sample on time)
+            since = (now - self.t_start_wall) * self.p["realtime_factor"] - self.k * self.dt
+            if since > self.dt:  # after the next sample's instant: a miss, the tick holds
+                self.count("device_motor_cmd.late")
+                return
+            self.cmd_for_k = (vl, vr, max(since, 0.0)
+                              if self.p["realtime_delay"] == "arrival" else None)
 
     def _begin_pacing(self, vl, vr, fresh):
         """Realtime: apply sample 0's command now and pace the rest on a timer of the period,
@@ -456,10 +456,10 @@ class PlantSim(ShellNode):
 _STATE_KEYS = ("psi_ref", "v_ref", "p_ref")  # from /cascade/state
 _REC_KEYS = ("t", "v_left", "v_right", "psi", "dpsi", "v", "p", "phi", "x", "y", "f_l_true",
              "f_r_true", "cmd_fresh") + _STATE_KEYS
-# wall-clock columns (not simulation results; the lockstep == offline comparisons skip them):
-# latency_s = sample out -> its command in (NaN: no command), sent_wall_s = time.perf_counter()
-# (CLOCK_MONOTONIC) when the sample left, applied_delay_s = when in the period its command acted
-# (sim s after t_k; realtime_delay arrival: the measured arrival; else actuation_delay_s)
+# timing columns (not simulation results; the lockstep == offline comparisons skip them):
+# latency_s = sample out -> its command in, wall s (NaN: no command), sent_wall_s =
+# time.perf_counter() (CLOCK_MONOTONIC) when the sample left, applied_delay_s = when its command
+# acted, sim s after t_k (realtime_delay arrival: its measured arrival; else actuation_delay_s)
 _TIMING_KEYS = ("latency_s", "sent_wall_s", "applied_delay_s")
 
 
