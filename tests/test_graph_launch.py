@@ -163,6 +163,32 @@ def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
     assert len(set(applied)) > 1  # measured, not a constant
 
 
+def test_a_stall_of_plant_sim_itself_costs_only_the_samples_it_spans(tmp_path):
+    """SIGSTOP plant_sim for 0.2 s in a realtime run: its wall-clock schedule slips behind, and
+    the commands after it must still count as on time (each is judged from the tick that made
+    its sample, not from the original schedule -- which once made every later sample a miss)."""
+    state = {}
+
+    def stall(graph):
+        if not graph.run_started.is_set() or "done" in state:
+            return
+        state.setdefault("t0", time.monotonic())
+        if time.monotonic() - state["t0"] > 0.8:
+            pid = graph.pids()["plant_sim"]
+            os.kill(pid, signal.SIGSTOP)
+            time.sleep(0.2)
+            os.kill(pid, signal.SIGCONT)
+            state["done"] = True
+
+    res = L.run_graph("position_hold", "realtime", run_dir=tmp_path, duration_s=3.0,
+                      log=lambda line: None, every=stall)
+    assert state.get("done")
+    rec, info = L.load_record(res.record)
+    assert info["samples"] == 121
+    assert info["missed_deadlines"] <= 12, info["missed_deadlines"]  # the stall spans ~8 periods
+    assert np.all(rec["cmd_fresh"][-40:] == 1.0)  # on time again after it
+
+
 def test_realtime_delay_fixed_applies_the_lockstep_delay(tmp_path):
     res = L.run_graph("position_hold", "realtime", run_dir=tmp_path, duration_s=0.5,
                       log=lambda line: None,

@@ -12,9 +12,9 @@ Modes:
   fast as the graph computes.
 - ``realtime``: one sample per control period of wall time (scaled by ``realtime_factor``); a
   command that has not arrived by the next tick, or more than one period after its sample's
-  instant, is a missed deadline (the previous one is held). A command acts when it arrived
-  (``realtime_delay`` arrival: the wall time from its sample's instant, in sim time, as on the
-  robot) or at ``actuation_delay`` (fixed); the record keeps it per sample (``applied_delay_s``).
+  instant (the tick that stepped the plant to it), is a missed deadline (the previous one is
+  held). A command acts when it arrived (``realtime_delay`` arrival: the wall time from its
+  sample's instant, in sim time, as on the robot) or at ``actuation_delay`` (fixed); the record keeps it per sample (``applied_delay_s``).
 
 A sample without its own command re-applies the last fresh one only while it is younger than
 ``command_timeout_s`` (sim time), then 0 V: the MCU firmware's 100 ms watchdog
@@ -160,6 +160,7 @@ class PlantSim(ShellNode):
         self.cmd_for_k = None
         self.last_cmd = (0.0, 0.0)
         self.t_sent = 0.0
+        self.t_instant = 0.0  # realtime: wall time of the tick that stepped to the current sample
         self.t_start_wall = None
         self.wall_s = 0.0
         from twip_sim.nodes.row_record import RowRecord
@@ -320,9 +321,10 @@ class PlantSim(ShellNode):
         elif self.k == 0:
             self._begin_pacing(vl, vr, fresh=True)
         else:
-            # sim seconds from the sample's instant t_k (its wall due time: plant_sim's own
-            # integration and any lateness of its tick count, as sensors sample on time)
-            since = (now - self.t_start_wall) * self.p["realtime_factor"] - self.k * self.dt
+            # sim seconds since the sample's instant: the tick that stepped the plant to t_k
+            # (plant_sim's own integration and publishing count; a schedule that slipped
+            # behind the wall clock in a pause does not make every later command late)
+            since = (now - self.t_instant) * self.p["realtime_factor"]
             if since > self.dt:  # after the next sample's instant: a miss, the tick holds
                 self.count("device_motor_cmd.late")
                 return
@@ -368,6 +370,7 @@ class PlantSim(ShellNode):
 
     def _advance(self, vl, vr, delay_s=None, fresh=True):
         """Apply (vl, vr) to sample k (at t_k + delay_s, default actuation_delay_s) and move on."""
+        self.t_instant = time.perf_counter()  # realtime: the wall moment of t_k+1
         self.waiting = False
         k = self.k
         if fresh:
