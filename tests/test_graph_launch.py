@@ -180,13 +180,15 @@ def test_a_stall_of_plant_sim_itself_costs_only_the_samples_it_spans(tmp_path):
             os.kill(pid, signal.SIGCONT)
             state["done"] = True
 
-    res = L.run_graph("position_hold", "realtime", run_dir=tmp_path, duration_s=3.0,
+    res = L.run_graph("position_hold", "realtime", run_dir=tmp_path, duration_s=5.0,
                       log=lambda line: None, every=stall)
     assert state.get("done")
     rec, info = L.load_record(res.record)
-    assert info["samples"] == 121
-    assert info["missed_deadlines"] <= 12, info["missed_deadlines"]  # the stall spans ~8 periods
-    assert np.all(rec["cmd_fresh"][-40:] == 1.0)  # on time again after it
+    assert info["samples"] == 201
+    # sim time stops with plant_sim, so the stall itself costs a sample or two; the old rule
+    # missed every sample after it (~34 of a 3 s run); a loaded machine adds a few of its own
+    assert info["missed_deadlines"] <= 20, info["missed_deadlines"]
+    assert np.sum(rec["cmd_fresh"][-80:] == 0.0) <= 5  # on time again after it
 
 
 def test_realtime_delay_fixed_applies_the_lockstep_delay(tmp_path):

@@ -14,7 +14,8 @@ Modes:
   command that has not arrived by the next tick, or more than one period after its sample's
   instant (the tick that stepped the plant to it), is a missed deadline (the previous one is
   held). A command acts when it arrived (``realtime_delay`` arrival: the wall time from its
-  sample's instant, in sim time, as on the robot) or at ``actuation_delay`` (fixed); the record keeps it per sample (``applied_delay_s``).
+  sample's instant, in sim time, as on the robot) or at ``actuation_delay`` (fixed); the record
+  keeps it per sample (``applied_delay_s``).
 
 A sample without its own command re-applies the last fresh one only while it is younger than
 ``command_timeout_s`` (sim time), then 0 V: the MCU firmware's 100 ms watchdog
@@ -238,13 +239,16 @@ class PlantSim(ShellNode):
             self.get_logger().warning(f"fault pause: holding sample {k} (t={t:.3f} s) for "
                                       f"{hold:g} s wall")
             time.sleep(hold)  # sim time stands still; the graph waits for this sample
+            self.t_instant += hold  # the sample's instant is after the pause
             self.count("fault.paused")
         self.pub_clock.publish(cv.clock_to_msg(stamp))
         goal = sc.goal_at_sample(k, dt)
         if goal is not None:
             self.pub_goal.publish(cv.goal_to_msg(stamp, *goal))
+            t_wait = time.perf_counter()
             if not self.pub_goal.wait_for_all_acked(Duration(seconds=5.0)):
                 self.get_logger().error("goal not acknowledged by every subscriber in 5 s")
+            self.t_instant += time.perf_counter() - t_wait  # sim time stood still meanwhile
         tr = core.truth()
         dev = core.sample(k)
         self.cmd_for_k = None
