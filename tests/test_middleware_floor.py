@@ -85,6 +85,8 @@ def test_the_skeleton_answers_every_lockstep_sample_and_reports_its_figures(topo
 
 
 def test_the_skeleton_refuses_bad_arguments_naming_them():
+    from twip_sim.nodes import plant_sim
+    assert F.MODES == plant_sim.MODES
     with pytest.raises(ValueError, match="mode='fast'"):
         F.run("fast", 100)
     with pytest.raises(ValueError, match="samples=5"):

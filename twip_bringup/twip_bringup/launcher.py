@@ -265,9 +265,7 @@ class Graph:
         for name, p in self.procs.items():
             code = p.poll()
             if code is not None and not (code == 0 and name in allow_exit0):
-                th = self._forwarders.get(name)
-                if th is not None:
-                    th.join(timeout=2.0)  # its last lines (the reason) are still in the pipe
+                self.drain_output(name, 2.0)  # its last lines (the reason) are still in the pipe
                 raise NodeDied(name, code, self.tails.get(name, ()))
 
     def wait_in_graph(self, names: Sequence[str], timeout: float = 30.0,

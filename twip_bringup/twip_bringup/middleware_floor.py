@@ -28,6 +28,7 @@ from typing import Callable, Optional
 
 from twip_msgs_py import contract
 
+MODES = ("lockstep", "realtime")  # = plant_sim's (not imported: it would load its node here)
 PERIOD_NS = int(round(1e9 / contract.CONTROL_RATE_HZ))
 RESULT_MARK = "floor result: "  # plant_sim's line with the JSON figures
 LOCKSTEP_DEADLINE_S = 0.25  # a lockstep sample unanswered this long counts as lost
@@ -287,7 +288,7 @@ def run(mode: str, samples: int, topology: str = "graph",
     ``samples`` samples in ``mode`` (lockstep | realtime), stop them; returns plant_sim's
     figures {mode, samples, wall_s, rtf, latency_ms: {p50, p99, max, n}, unanswered}."""
     from twip_bringup import launcher as L
-    if mode not in ("lockstep", "realtime"):
+    if mode not in MODES:
         raise ValueError(f"mode={mode!r}: lockstep or realtime")
     if topology not in TOPOLOGIES:
         raise ValueError(f"topology={topology!r}: one of {', '.join(TOPOLOGIES)}")
@@ -340,7 +341,7 @@ def floor(lockstep_samples: int = 2000, realtime_samples: int = 800,
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if (len(argv) != 4 or argv[3] not in TOPOLOGIES or argv[0] not in TOPOLOGIES[argv[3]]
-            or argv[1] not in ("lockstep", "realtime") or not argv[2].isdigit()
+            or argv[1] not in MODES or not argv[2].isdigit()
             or int(argv[2]) <= WARMUP):
         print(f"usage: python -m {__name__} ROLE lockstep|realtime SAMPLES graph|minimal; "
               f"ROLE one of {', '.join(ROLES)}, SAMPLES > {WARMUP}; got {' '.join(argv)!r}",

@@ -151,4 +151,3 @@ def summary_line(stalls: dict, attribution: Optional[dict] = None) -> str:
         line += (f"; missed deadlines in them: {attribution['in_stalls']} of "
                  f"{attribution['misses']}")
     return line
-

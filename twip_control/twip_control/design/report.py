@@ -69,20 +69,6 @@ def period_delays(rate_hz: float) -> list:
     return [round(i * T / 10, 12) for i in range(11)]
 
 
-def _by_delay(num, den, d: LoopDesign, delays) -> list:
-    """Worst case over the plants for each delay separately: how the margins shrink with delay."""
-    out = []
-    for tau in delays:
-        r = discrete_sweep(num, den, d, [tau])
-        out.append({"delay_s": float(tau), "all_stable": r["all_stable"],
-                    "unstable_count": r["unstable_count"],
-                    "max_spectral_radius": r["max_spectral_radius"],
-                    "worst_margin": r["worst_margin"], "worst_disk_margin": r["worst_disk_margin"],
-                    "worst_gain_margin_db": r["worst_gain_margin_db"],
-                    "worst_phase_margin_deg": r["worst_phase_margin_deg"]})
-    return out
-
-
 def _loop_report(d: LoopDesign, grid_num, grid_den, delays, progress, grid=None) -> dict:
     Ks = d.Ks
     # ncfsyn ran on -G (negative feedback on G): Ks is a positive-feedback controller for -W G
@@ -115,7 +101,8 @@ def _loop_report(d: LoopDesign, grid_num, grid_den, delays, progress, grid=None)
         "b_max": float(d.b_max),
         "continuous": {"b": float(b_cont), **_cont_margins(d.plant, d.K_cont)},
         "discrete_nominal": {k: nominal[k] for k in keep[:-2]},
-        "by_delay": _by_delay(grid_num, grid_den, d, period_delays(d.rate_hz)),
+        # worst over the plants at each delay on its own: how the margins shrink with delay
+        "by_delay": discrete_sweep(grid_num, grid_den, d, period_delays(d.rate_hz))["by_delay"],
     }
 
 

@@ -138,6 +138,15 @@ def discrete_sweep(num, den, design, taus, w=None) -> dict:
         "worst_delay_s": float(taus[int(np.unravel_index(np.argmin(b), b.shape)[0])]),
         "nominal_margin": None,
         "spectral_radius": rho, "b": b,
+        # the same worst cases for each delay on its own (row i of the stacked arrays)
+        "by_delay": [{"delay_s": float(tau), "all_stable": bool(np.all(rho[i] < 1.0)),
+                      "unstable_count": int(np.sum(rho[i] >= 1.0)),
+                      "max_spectral_radius": float(np.max(rho[i])),
+                      "worst_margin": float(np.min(b[i])),
+                      "worst_disk_margin": float(np.min(disk[i])),
+                      "worst_gain_margin_db": float(20 * np.log10(np.min(gmu[i]))),
+                      "worst_phase_margin_deg": float(np.min(pm[i]))}
+                     for i, tau in enumerate(taus)],
     })
     return res
 
