@@ -1,0 +1,46 @@
+"""The research prototype of docs/simulation.md ("Second prototype") still shows what the docs
+say it measured: tools/research/recovery_prototype.py, position_hold, seed 0.
+
+- the high catch gain rings into a Nyquist limit cycle on the BNO055's alternating 0/5 ms
+  sample age, and is calm when the IMU model runs at 1000 Hz (no age; noise off);
+- with the balance point estimated, the position errors meet Table 2 Place 1 while the psi
+  overshoot and the settling time do not (why it is not shipped).
+"""
+import importlib.util
+import pathlib
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def proto():
+    spec = importlib.util.spec_from_file_location(
+        "recovery_prototype", ROOT / "tools" / "research" / "recovery_prototype.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _nyquist_swing(res, t0=3.0, t1=6.0):
+    """Mean |V_psi(k) - V_psi(k-1)| over [t0, t1]: a +-5 V limit cycle gives up to 10 V."""
+    t, v = res.rec["t"], res.rec["v_psi"]
+    m = (t >= t0) & (t <= t1)
+    return float(np.mean(np.abs(np.diff(v[m]))))
+
+
+def test_high_catch_gain_rings_on_the_imu_sample_age(proto):
+    _, ringing, _ = proto.run(0, **proto.PRESETS["high_gain"])
+    _, calm, _ = proto.run(0, **proto.PRESETS["high_gain_imu1000"])
+    assert _nyquist_swing(ringing) > 3.0
+    assert _nyquist_swing(calm) < 0.5
+
+
+def test_estimated_balance_point_trades_settling_for_position(proto):
+    m, _, _ = proto.run(0, **proto.PRESETS["estimated"])
+    psi, pos = m["psi"], m["position"]
+    assert pos["mae_mm"] <= 8.9 and pos["rmse_mm"] <= 9.3          # Table 2 Place 1: met
+    assert 0.97 < psi["overshoot_deg"] < 1.2                        # missed, by ~0.1 deg
+    assert psi["settling_time_s"] > 2.84                            # missed
