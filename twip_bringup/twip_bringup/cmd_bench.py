@@ -119,8 +119,9 @@ def run(args) -> int:
         figures["realtime_run_s"] = args.realtime_s
     if "floor" in parts:
         from twip_bringup import middleware_floor
-        _say("floor: the skeleton graph (same processes and topics, no work), lockstep 2000 "
-             "samples, realtime 20 s ...")
+        _say("floor: the skeleton graph (same processes and topics, no work), lockstep "
+             f"{middleware_floor.LOCKSTEP_SAMPLES} samples, realtime "
+             f"{middleware_floor.REALTIME_SAMPLES * middleware_floor.PERIOD_NS / 1e9:g} s ...")
         try:
             figures["middleware_floor"] = middleware_floor.floor(progress=_say)
         except (RuntimeError, TimeoutError) as e:

@@ -33,6 +33,8 @@ PERIOD_NS = int(round(1e9 / contract.CONTROL_RATE_HZ))
 RESULT_MARK = "floor result: "  # plant_sim's line with the JSON figures
 LOCKSTEP_DEADLINE_S = 0.25  # a lockstep sample unanswered this long counts as lost
 WARMUP = 20  # first samples left out of the latency figures (caches, first matches)
+LOCKSTEP_SAMPLES = 2000  # floor()'s defaults (`twip bench` prints them)
+REALTIME_SAMPLES = 800   # 20 s at the control rate
 # plant_sim publishes /clock, then starts the sample's clock (its `sent` time) and publishes the
 # device readings, handrail first (the longest chain); the ground truth goes out last
 PLANT_OUTPUTS = ("clock", "device_handrail", "device_imu", "device_encoders", "ground_truth")
@@ -317,7 +319,7 @@ def run(mode: str, samples: int, topology: str = "graph",
     return found
 
 
-def floor(lockstep_samples: int = 2000, realtime_samples: int = 800,
+def floor(lockstep_samples: int = LOCKSTEP_SAMPLES, realtime_samples: int = REALTIME_SAMPLES,
           progress: Callable[[str], None] = lambda line: None) -> dict:
     """`twip bench`'s ``middleware_floor``: lockstep speed and realtime latency of the skeleton
     of this graph (top level) and of the minimal graph issue 5 allows (``minimal``)."""
