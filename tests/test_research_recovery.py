@@ -4,7 +4,10 @@ say it measured: tools/research/recovery_prototype.py, position_hold, seed 0.
 - the high catch gain rings into a Nyquist limit cycle on the BNO055's alternating 0/5 ms
   sample age, and is calm when the IMU model runs at 1000 Hz (no age; noise off);
 - with the balance point estimated, the position errors meet Table 2 Place 1 while the psi
-  overshoot and the settling time do not (why it is not shipped).
+  overshoot and the settling time do not (why it is not shipped);
+- third round (state observer, angular-momentum estimate, PTOS governor): with the balance point
+  given every Table 2 Place 1 bound is met on seed 0; with it estimated all but the settling
+  time are.
 """
 import importlib.util
 import pathlib
@@ -44,3 +47,20 @@ def test_estimated_balance_point_trades_settling_for_position(proto):
     assert pos["mae_mm"] <= 8.9 and pos["rmse_mm"] <= 9.3          # Table 2 Place 1: met
     assert 0.97 < psi["overshoot_deg"] < 1.2                        # missed, by ~0.1 deg
     assert psi["settling_time_s"] > 2.84                            # missed
+
+
+TABLE2 = {"psi": {"rise_time_s": 0.40, "settling_time_s": 2.84, "overshoot_deg": 0.97,
+                  "mae_deg": 0.178, "rmse_deg": 0.216},
+          "position": {"overshoot_mm": 11.0, "mae_mm": 8.9, "rmse_mm": 9.3}}
+
+
+def _misses(m):
+    return sorted(f"{g}.{k}" for g, b in TABLE2.items() for k, lim in b.items()
+                  if m[g][k] is None or m[g][k] > lim)
+
+
+def test_observer_round_meets_table2_only_with_the_balance_point_given(proto):
+    given, _, _ = proto.run(0, **proto.PRESETS["observer_given"])
+    estimated, _, _ = proto.run(0, **proto.PRESETS["observer_estimated"])
+    assert _misses(given) == []
+    assert _misses(estimated) == ["psi.settling_time_s"]

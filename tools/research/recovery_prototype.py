@@ -53,6 +53,113 @@ def catch_lqr(As, Bs, dt, tau, q, r):
     return -np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad).ravel()
 
 
+class MomentumEstimator:
+    """Balance point from the angular momentum about the wheel contact, from rest at t = 0.
+
+    Row 1 x r + row 2 of the pitch equations (twip_sim.model) cancels the motor torque:
+    H = (m11 r + m12(psi_c)) v + (m12(psi_c) r + m22) dpsi obeys H' = Mgl sin psi_c - Ml sin psi_c
+    dpsi v, psi_c = psi - b. Integrated once more, G = (m11 r - m12c) s + Ml int cos psi_c ds +
+    Ml r sin psi_c + (m22 - m12c r) psi_c obeys G'' = H', so from rest (H(0) = 0):
+    G(t) - G(0) = int int (Mgl - Ml dpsi v) sin psi_c, linear in b to first order: b = -F0 / F1.
+    The plant coefficients are the nominal plant's; the estimate is regularized towards 0 by
+    ``prior_deg`` (sigma) against a measurement sigma ``sigma_g`` of G.
+    """
+
+    def __init__(self, coeffs, dt, prior_deg=2.0, sigma_g=0.003, age_spread=0.0025, q_deg=None):
+        c = coeffs
+        self.r, self.Ml, self.Mgl = c["r"], c["Ml"], c["Mgl"]
+        self.c_s = c["m11"] * c["r"] - c["m12c"]
+        self.c_psi = c["m22"] - c["m12c"] * c["r"]
+        self.dt = dt
+        self.reg = (sigma_g / math.radians(prior_deg)) ** 2
+        self.sigma_g = sigma_g
+        self.g_psi = (self.c_psi + self.Ml * self.r) * age_spread   # G error per rad/s of dpsi
+        self.q = None if q_deg is None else math.radians(q_deg)
+        self.b = 0.0
+        self.k = None
+
+    def step(self, psi, dpsi, s):
+        """psi (IMU pitch, age-compensated), dpsi (gyro), s (path) -> (b, sigma_b)."""
+        sp, cp = math.sin(psi), math.cos(psi)
+        if self.k is None:
+            self.k = 0
+            self.psi0, self.s0, self.sp0, self.cp0 = psi, s, sp, cp
+            self.prev = (psi, dpsi, s, sp, cp)
+            self.A0 = self.A1 = self.I0 = self.I1 = self.J0 = self.J1 = 0.0
+            return 0.0, math.radians(2.0)
+        dt, Ml, Mgl = self.dt, self.Ml, self.Mgl
+        p0, d0, s0, sp0, cp0 = self.prev
+        ds = s - s0
+        cm, sm = math.cos(0.5 * (p0 + psi)), math.sin(0.5 * (p0 + psi))
+        self.A0 += cm * ds                      # int cos psi ds
+        self.A1 += sm * ds                      # int sin psi ds
+        # int sin psi dt, int cos psi dt: Hermite with the gyro rates
+        isin = dt * (sp0 + sp) / 2 + dt * dt / 12 * (cp0 * d0 - cp * dpsi)
+        icos = dt * (cp0 + cp) / 2 - dt * dt / 12 * (sp0 * d0 - sp * dpsi)
+        v_mean = ds / dt
+        dI0 = Mgl * isin - Ml * v_mean * (cp0 - cp)      # sin part (b = 0)
+        dI1 = Mgl * icos - Ml * v_mean * (sp - sp0)      # its derivative in -b
+        self.J0 += dt * (self.I0 + 0.5 * dI0)
+        self.J1 += dt * (self.I1 + 0.5 * dI1)
+        self.I0 += dI0
+        self.I1 += dI1
+        self.prev = (psi, dpsi, s, sp, cp)
+        F0 = (self.c_s * (s - self.s0) + Ml * self.A0 + Ml * self.r * (sp - self.sp0)
+              + self.c_psi * (psi - self.psi0) - self.J0)
+        F1 = Ml * self.A1 - Ml * self.r * (cp - self.cp0) + self.J1
+        sg2 = self.sigma_g ** 2 + (self.g_psi * dpsi) ** 2
+        if self.q is None:
+            reg = sg2 / math.radians(2.0) ** 2
+            self.b = -F0 * F1 / (F1 * F1 + reg)
+            return self.b, math.sqrt(sg2 / (F1 * F1 + reg))
+        # random-walk filter: this sample's F0 + b F1 = 0 (noise sg2) against the last b
+        w_prev, w_meas = 1.0 / self.q ** 2, F1 * F1 / sg2
+        self.b = (self.b * w_prev - F0 * F1 / sg2) / (w_prev + w_meas)
+        return self.b, math.sqrt(sg2 / (F1 * F1 + sg2 * w_prev))
+
+
+class StateObserver:
+    """Kalman filter on the quasi-static pitch model [s, psi_c, v, dpsi] with the input delay.
+
+    The IMU sample is 0 or 5 ms old (100 Hz output read at 40 Hz): measured as psi_c - age dpsi
+    and dpsi - age ddpsi (the mean age) with a noise of ``age_spread`` times the rates, so the
+    filter leans on the model while the pitch moves fast."""
+
+    def __init__(self, Ar, Br, dt, tau, age=0.0025, age_spread=0.0025, sig_s=3e-4,
+                 sig_psi=8e-4, sig_g=2e-3, q_v=0.05, q_dpsi=0.5):
+        self.Phi, self.G0, self.G1 = zoh_delay(Ar, Br, dt, tau)
+        self.a3, self.b3 = Ar[3].copy(), float(Br[3])
+        self.age, self.spread = age, age_spread
+        self.sig = (sig_s, sig_psi, sig_g)
+        self.Q = np.diag([0.0, 0.0, q_v ** 2, q_dpsi ** 2]) * dt
+        self.x = None
+
+    def step(self, s_m, psi_c_m, dpsi_m, u1, u2, age=None):
+        """Measurements of sample k and the inputs u_(k-1), u_(k-2) -> estimate at t_k."""
+        if age is not None:
+            self.age, self.spread = age, 0.0
+        if self.x is None:
+            self.x = np.array([s_m, psi_c_m, 0.0, dpsi_m])
+            self.P = np.diag([1e-8, 1e-6, 1e-6, 1e-4])
+            return self.x
+        x = self.Phi @ self.x + self.G0 * u1 + self.G1 * u2
+        P = self.Phi @ self.P @ self.Phi.T + self.Q
+        acc = float(self.a3 @ x + self.b3 * u1)
+        H = np.zeros((3, 4))
+        H[0, 0] = 1.0
+        H[1, 1], H[1, 3] = 1.0, -self.age
+        H[2] = -self.age * self.a3
+        H[2, 3] += 1.0
+        y = np.array([s_m, psi_c_m, dpsi_m + self.age * self.b3 * u1])
+        ss, sp, sg = self.sig
+        R = np.diag([ss ** 2, sp ** 2 + (self.spread * x[3]) ** 2, sg ** 2 + (self.spread * acc) ** 2])
+        S = H @ P @ H.T + R
+        K = P @ H.T @ np.linalg.inv(S)
+        self.x = x + K @ (y - H @ x)
+        self.P = (np.eye(4) - K @ H) @ P
+        return self.x
+
+
 class Recovery:
     """Catch (LQR ``q``, ``r`` designed for delay ``tau``; after ``catch_s`` the gain of ``q2``,
     ``tau2``), lean governor (lean limits ``theta_f_deg`` forward, ``theta_b_deg`` braking; the
@@ -65,7 +172,10 @@ class Recovery:
                  theta_f_deg=0.9, theta_b_deg=2.0, k1=4.0, k2=3.6, alpha=0.8, age=0.0025,
                  vmax=5.0, q2=None, tau2=None, catch_s=0.5, vtc=0.1, th_catch_deg=0.9,
                  th_catch_s=0.3, ffv_gain=0.0, qbig=0.5, rw_sd=1.0, slew_dps=30.0,
-                 b_given=None, calm=(0.003, 0.005, 0.3), calm_s=0.5, max_s=6.0):
+                 b_given=None, calm=(0.003, 0.005, 0.3), calm_s=0.5, max_s=6.0,
+                 t_band=None, th_band_deg=0.4, coeffs=None, est="kf",
+                 k_sigma=0.0, prior_deg=2.0, sigma_g=0.003, age_spread=0.0025,
+                 q_deg=None, obs=False, obs_kw=None, ptos=False):
         Ar, Br = reduced(A, B)
         self.lam = -A[2, 4] / A[3, 4]                 # w = v + lam dpsi: the torque cancels
         self.kappa = A[2, 1] + self.lam * A[3, 1]     # w' = kappa (psi - balance point)
@@ -84,10 +194,24 @@ class Recovery:
         self.calm, self.calm_s, self.max_s = calm, calm_s, max_s
         self.qbig, self.b_given, self.ffv_gain = qbig, b_given, ffv_gain
         self.rw_sd, self.slew = rw_sd, math.radians(slew_dps) * dt
+        self.t_band, self.th_band = t_band, math.radians(th_band_deg)
+        self.est, self.coeffs, self.k_sigma = est, coeffs, k_sigma
+        self.prior_deg, self.sigma_g = prior_deg, sigma_g
+        self.age_spread, self.q_deg = age_spread, q_deg
+        self.ptos = ptos
+        self.use_obs, self.obs_kw, self.Ar, self.Br, self.tau = obs, obs_kw or {}, Ar, Br, tau
         self.reset()
 
     def reset(self):
         self.active = True
+        self.u_prev2 = 0.0
+        if self.use_obs:
+            self.obs = StateObserver(self.Ar, self.Br, self.dt, self.tau,
+                                     **{k: v for k, v in self.obs_kw.items() if k not in ("govern", "age_known")})
+        self.sigma_b = 0.0
+        if self.est == "momentum":
+            self.mom = MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
+                                         self.age_spread, self.q_deg)
         self.u_prev = 0.0
         self.t = 0.0
         self.calm_t = 0.0
@@ -131,29 +255,59 @@ class Recovery:
 
     def step(self, psi_m, dpsi_m, v, s):
         psi = psi_m + self.age * dpsi_m
+        if self.use_obs and self.obs_kw.get("age_known"):   # the sample's true age (sim only)
+            psi = psi_m + (0.005 if int(round(self.t / self.dt)) % 2 else 0.0) * dpsi_m
+        if self.est == "momentum":
+            bm, self.sigma_b = self.mom.step(psi, dpsi_m, s)
+            if self.kf is not None:   # the filter's b follows the momentum estimate
+                x, P = self.kf
+                x[2] = bm
+                P[2, :] = P[:, 2] = 0.0
+                P[2, 2] = 1e-12
         z, w, b = self._kf(psi, dpsi_m, v, s, self.u_prev)
+        if self.est == "momentum":
+            b = bm
         if self.b_given is not None:
             b = math.radians(self.b_given)
         Y = z - self.lam * b          # s + lam (psi - b)
+        if self.use_obs:
+            k = int(round(self.t / self.dt))
+            age_k = (0.005 if k % 2 else 0.0) if self.obs_kw.get("age_known") else None
+            xo = self.obs.step(s, psi_m - b, dpsi_m, self.u_prev, self.u_prev2, age_k)
+            psi, dpsi_m = xo[1] + b, xo[3]
+            v = xo[2]
+            if self.obs_kw.get("govern", False):
+                Y, w = xo[0] + self.lam * xo[1], xo[2] + self.lam * xo[3]
         e = -Y
-        ab = self.alpha * self.kappa * self.th_b
-        lin = self.k1 / self.k2 * e
-        sq = math.copysign(math.sqrt(2 * ab * abs(e)), e)
-        f = lin if abs(lin) < abs(sq) else sq
+        if self.ptos:   # proximate time-optimal servo (Workman 1987): k1 = alpha k2^2 / 2
+            a = self.kappa * self.th_b
+            k1 = self.alpha * self.k2 ** 2 / 2
+            if abs(e) <= a / k1:
+                f = k1 / self.k2 * e
+            else:
+                f = math.copysign(math.sqrt(2 * self.alpha * a * abs(e)) - a / self.k2, e)
+        else:
+            ab = self.alpha * self.kappa * self.th_b
+            lin = self.k1 / self.k2 * e
+            sq = math.copysign(math.sqrt(2 * ab * abs(e)), e)
+            f = lin if abs(lin) < abs(sq) else sq
         th = self.k2 * (f - w) / self.kappa
-        thf = self.th_catch if self.t < self.th_catch_s else self.th_f
-        th = min(max(th, -self.th_b), thf)
+        thf = (self.th_catch if self.t < self.th_catch_s else self.th_f) - self.k_sigma * self.sigma_b
+        thb = self.th_b
+        if self.t_band is not None and self.t >= self.t_band:
+            thf = thb = self.th_band
+        th = min(max(th, -thb), thf)
         th = min(max(th, self.th_prev - self.slew), self.th_prev + self.slew)
         self.th_prev = th
         self.theta_c, self.b_hat, self.Y, self.w = th, b, Y, w
         tgt = b + th
-        self.v_f += (v - self.v_f) * self.dt / (self.vtc + self.dt)
+        self.v_f += (v - self.v_f) * self.dt / (self.vtc + self.dt) if self.vtc > 0 else v - self.v_f
         ff = self.ff_psi * th + self.ffv_gain * self.ff_v * self.v_f
         x = np.array([psi - tgt, 0.0, dpsi_m, self.u_prev - ff])
         K = self.K1 if self.t < self.catch_s else self.K2
         u = ff + float(K @ x)
         u = min(max(u, -self.vmax), self.vmax)
-        self.u_prev = u
+        self.u_prev2, self.u_prev = self.u_prev, u
         self.t += self.dt
         cy, cw, cth = self.calm
         if abs(Y) < cy and abs(w) < cw and abs(psi - b) < math.radians(cth):
@@ -173,7 +327,11 @@ def run(seed=0, bp=1.0, noise=None, sim=None, **kw):
     from twip_sim.params import load_plant_params
     sc, st, bpv = offline.build("position_hold", "paper", seed, bp, noise, sim_overrides=sim)
     A, B, _ = pitch_mode_models(load_plant_params("paper"))["position"]
-    rec = Recovery(A[0], B[0], st.dt, **kw)
+    from twip_sim.model import Model
+    mdl = Model(load_plant_params("paper"))
+    coeffs = {k: float(np.asarray(getattr(mdl, k))) for k in ("m11", "Ml", "m12c", "m22", "Mgl")}
+    coeffs["r"] = 1.0 / float(np.asarray(mdl.inv_r))
+    rec = Recovery(A[0], B[0], st.dt, coeffs=coeffs, **kw)
     cas, delivered = st.cascade, st.cascade.step
 
     def step(v_ff=0.0, e_p=0.0):
@@ -194,6 +352,8 @@ def run(seed=0, bp=1.0, noise=None, sim=None, **kw):
 
 
 HIGH_THEN_GENTLE = {"b_given": 1.0, "q2": [1000, 0.01, 3, 0], "tau2": 0.0055}
+OBSERVER = {"obs": True, "ptos": True, "q2": [1000, 0.01, 3, 0], "tau2": 0.0055, "vtc": 0.0,
+            "ffv_gain": 1.0, "alpha": 0.4, "k2": 4.0, "theta_b_deg": 3.0}
 PRESETS = {
     # the high catch gain alone: Nyquist limit cycle from ~2 s (balance point given)
     "high_gain": {"b_given": 1.0},
@@ -210,6 +370,13 @@ PRESETS = {
                                            theta_b_deg=3.0, alpha=0.9),
     # the balance point estimated by the Kalman filter (the allowed case)
     "estimated": {k: v for k, v in HIGH_THEN_GENTLE.items() if k != "b_given"},
+    # third round: a state observer under the LQR (the IMU's sample age as noise), the
+    # angular-momentum estimate of the balance point, a PTOS lean governor, the speed
+    # feed-forward; best of a 60-point random search on seeds 0-3 (docs/simulation.md)
+    "observer_given": dict(OBSERVER, b_given=1.0, theta_f_deg=0.9, slew_dps=30),
+    "observer_estimated": dict(OBSERVER, est="momentum", theta_f_deg=0.85, th_catch_deg=0.9,
+                               th_catch_s=0.5, k_sigma=1.0, q_deg=0.2, slew_dps=60,
+                               catch_s=0.8),
 }
 
 
