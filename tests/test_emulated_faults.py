@@ -46,6 +46,7 @@ def _injector(stop: threading.Event, done: list, states: list):
     """A node that arms the supervisor at sim time 0.1 s, calls the fault services at
     FAULT_AT_S (both on /clock) and records /safety/state."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticStatus
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
@@ -61,12 +62,24 @@ def _injector(stop: threading.Event, done: list, states: list):
         ex.add_node(node)
         now = [0]
         t = contract.topic("clock")
-        node.create_subscription(t.msg_class(), t.name,
-                                 lambda m: now.__setitem__(0, cv.clock_from_msg(m)),
-                                 qos_profile(t))
+        subs = [node.create_subscription(t.msg_class(), t.name,
+                                         lambda m: now.__setitem__(0, cv.clock_from_msg(m)),
+                                         qos_profile(t))]
         t = contract.topic("safety_state")
-        node.create_subscription(t.msg_class(), t.name,
-                                 lambda m: states.append(state_from_msg(m)), qos_profile(t))
+        subs.append(node.create_subscription(t.msg_class(), t.name,
+                                             lambda m: states.append(state_from_msg(m)),
+                                             qos_profile(t)))
+        # plant_sim waits for this node (extra_wait): report ready on /diagnostics, as every
+        # node of the graph does, once /clock and /safety/state are matched, so no state of the
+        # run is lost to discovery (a late match once left the check below without the states
+        # before the faults)
+        t = contract.topic("diagnostics")
+        diag = node.create_publisher(t.msg_class(), t.name, qos_profile(t))
+        while not stop.is_set() and now[0] == 0:
+            ex.spin_once(timeout_sec=0.05)
+            if all(sub.get_publisher_count() > 0 for sub in subs):
+                diag.publish(cv.diagnostics_to_msg(0, "fault_injector", DiagnosticStatus.OK,
+                                                   "ready", {"ready": "1"}))
         clients = {n: node.create_client(Trigger, f"/device_emulator/fault/{n}")
                    for n in ("mcu_garbage", "imu_garbage", "mcu_corrupt")}
         arm = node.create_client(Trigger, "/safety_supervisor/arm")
@@ -91,7 +104,7 @@ def test_garbage_and_corrupted_frames_on_the_serial_lines_keep_the_robot_balance
     specs = list(L.GRAPH) + [L.NodeSpec(*n) for n in E.NODES]  # GRAPH has the supervisor
     assert "safety_supervisor" in [sp.name for sp in specs]
     over = L.scenario_overrides("walk_assist", "lockstep", 0, str(tmp_path / "run"), DURATION,
-                                extra_wait=E.NAMES)
+                                extra_wait=E.NAMES + ("fault_injector",))
     over.update(E.overrides(str(tmp_path / "dev"), "lockstep"))
     over["plant_sim"]["step_deadline"] = 0.25  # a lost sample costs 0.25 s of wall time
     over["plant_sim"]["faults"] = json.dumps(PAUSES)
