@@ -1,5 +1,6 @@
-"""The research prototype of docs/simulation.md ("Second prototype") still shows what the docs
-say it measured: tools/research/recovery_prototype.py, position_hold, seed 0.
+"""The research prototype of docs/simulation.md ("Second prototype", "Third round") still shows
+what the docs say it measured: tools/research/recovery_prototype.py, position_hold, seed 0 only
+(the docs' 10-seed ranges come from the script's command line, not from these tests).
 
 - the high catch gain rings into a Nyquist limit cycle on the BNO055's alternating 0/5 ms
   sample age, and is calm when the IMU model runs at 1000 Hz (no age; noise off);
@@ -27,18 +28,21 @@ def proto():
     return mod
 
 
-def _nyquist_swing(res, t0=3.0, t1=6.0):
-    """Mean |V_psi(k) - V_psi(k-1)| over [t0, t1]: a +-5 V limit cycle gives up to 10 V."""
+def _nyquist_swing(res, rec, t0=2.5, t1=6.0):
+    """Mean |V_psi(k) - V_psi(k-1)| over [t0, t1] while the prototype (not the delivered
+    cascade) commands: a +-5 V limit cycle gives up to 10 V."""
+    end = min(t1, rec.t_handover or t1)
+    assert end - t0 >= 0.5, f"hand-over at {rec.t_handover} s leaves no window"
     t, v = res.rec["t"], res.rec["v_psi"]
-    m = (t >= t0) & (t <= t1)
+    m = (t >= t0) & (t < end)
     return float(np.mean(np.abs(np.diff(v[m]))))
 
 
 def test_high_catch_gain_rings_on_the_imu_sample_age(proto):
-    _, ringing, _ = proto.run(0, **proto.PRESETS["high_gain"])
-    _, calm, _ = proto.run(0, **proto.PRESETS["high_gain_imu1000"])
-    assert _nyquist_swing(ringing) > 3.0
-    assert _nyquist_swing(calm) < 0.5
+    _, ringing, rec_r = proto.run(0, **proto.PRESETS["high_gain"])
+    _, calm, rec_c = proto.run(0, **proto.PRESETS["high_gain_imu1000"])
+    assert _nyquist_swing(ringing, rec_r) > 3.0
+    assert _nyquist_swing(calm, rec_c) < 0.5
 
 
 def test_estimated_balance_point_trades_settling_for_position(proto):

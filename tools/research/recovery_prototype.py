@@ -2,15 +2,21 @@
 
 docs/simulation.md ("Table 2 overshoots", "Second prototype") reports what it measured. It wraps
 ``CascadeCore.step`` of one offline run (``twip_sim.offline``): while the recovery is active it
-computes V_psi itself (catch LQR on [psi, v, dpsi, V_psi(k-1)], a PTOS lean governor on the
-momentum coordinates (Y, w), a Kalman filter for the balance point), then hands over to the
-delivered cascade. Scalar only, not verified on the 1331 plants, not used by any node.
+computes V_psi itself (catch LQR on [psi, v, dpsi, V_psi(k-1)], a lean governor on the
+momentum coordinates (Y, w), an estimate of the balance point), then hands over to the
+delivered cascade. Three rounds are kept as presets: the first estimates the balance point with
+a Kalman filter and governs with the lesser of a linear and a square-root switching curve; the
+third adds a state observer under the LQR, the angular-momentum estimate and a proximate
+time-optimal servo (``ptos``). Scalar only, not verified on the 1331 plants, not used by any node.
 
 Run from the repository root with the dev PYTHONPATH (docs/running.md):
 
     python tools/research/recovery_prototype.py PRESET [--seeds N]
 
-PRESET is one of PRESETS below; each prints the Table 2 metrics per seed.
+PRESET is one of PRESETS below; each prints the Table 2 metrics per seed. ``--delay S`` and
+``--balance-point DEG`` change the plant's actuation delay and offset (the sensitivity figures);
+``--checks`` prints the two model-side figures of the docs (catch-loop spectral radii by delay,
+the momentum estimate on the plant's true states).
 """
 import argparse
 import math
@@ -60,9 +66,13 @@ class MomentumEstimator:
     H = (m11 r + m12(psi_c)) v + (m12(psi_c) r + m22) dpsi obeys H' = Mgl sin psi_c - Ml sin psi_c
     dpsi v, psi_c = psi - b. Integrated once more, G = (m11 r - m12c) s + Ml int cos psi_c ds +
     Ml r sin psi_c + (m22 - m12c r) psi_c obeys G'' = H', so from rest (H(0) = 0):
-    G(t) - G(0) = int int (Mgl - Ml dpsi v) sin psi_c, linear in b to first order: b = -F0 / F1.
-    The plant coefficients are the nominal plant's; the estimate is regularized towards 0 by
-    ``prior_deg`` (sigma) against a measurement sigma ``sigma_g`` of G.
+    G(t) - G(0) = int int (Mgl - Ml dpsi v) sin psi_c. F0 + b F1 is the residual of that
+    equation to first order in b, so b = -F0 / F1. Exact for the model with no hand or external
+    force, no yaw rate, no slip and off the floor; the coefficients are the nominal plant's.
+    The estimate is regularized towards 0 by ``prior_deg`` (sigma) against the noise of G:
+    ``sigma_g`` plus ``age_spread`` times the pitch rate (the IMU's sample age). With ``q_deg``
+    it is instead smoothed towards the last estimate (weight 1 / q^2 per sample; the returned
+    sigma is then a heuristic, not the estimate's standard deviation: F0, F1 are cumulative).
     """
 
     def __init__(self, coeffs, dt, prior_deg=2.0, sigma_g=0.003, age_spread=0.0025, q_deg=None):
@@ -71,7 +81,7 @@ class MomentumEstimator:
         self.c_s = c["m11"] * c["r"] - c["m12c"]
         self.c_psi = c["m22"] - c["m12c"] * c["r"]
         self.dt = dt
-        self.reg = (sigma_g / math.radians(prior_deg)) ** 2
+        self.prior = math.radians(prior_deg)
         self.sigma_g = sigma_g
         self.g_psi = (self.c_psi + self.Ml * self.r) * age_spread   # G error per rad/s of dpsi
         self.q = None if q_deg is None else math.radians(q_deg)
@@ -86,7 +96,7 @@ class MomentumEstimator:
             self.psi0, self.s0, self.sp0, self.cp0 = psi, s, sp, cp
             self.prev = (psi, dpsi, s, sp, cp)
             self.A0 = self.A1 = self.I0 = self.I1 = self.J0 = self.J1 = 0.0
-            return 0.0, math.radians(2.0)
+            return 0.0, self.prior
         dt, Ml, Mgl = self.dt, self.Ml, self.Mgl
         p0, d0, s0, sp0, cp0 = self.prev
         ds = s - s0
@@ -109,10 +119,10 @@ class MomentumEstimator:
         F1 = Ml * self.A1 - Ml * self.r * (cp - self.cp0) + self.J1
         sg2 = self.sigma_g ** 2 + (self.g_psi * dpsi) ** 2
         if self.q is None:
-            reg = sg2 / math.radians(2.0) ** 2
+            reg = sg2 / self.prior ** 2
             self.b = -F0 * F1 / (F1 * F1 + reg)
             return self.b, math.sqrt(sg2 / (F1 * F1 + reg))
-        # random-walk filter: this sample's F0 + b F1 = 0 (noise sg2) against the last b
+        # smoother: this sample's F0 + b F1 = 0 (noise sg2) against the last estimate
         w_prev, w_meas = 1.0 / self.q ** 2, F1 * F1 / sg2
         self.b = (self.b * w_prev - F0 * F1 / sg2) / (w_prev + w_meas)
         return self.b, math.sqrt(sg2 / (F1 * F1 + sg2 * w_prev))
@@ -200,14 +210,17 @@ class Recovery:
         self.age_spread, self.q_deg = age_spread, q_deg
         self.ptos = ptos
         self.use_obs, self.obs_kw, self.Ar, self.Br, self.tau = obs, obs_kw or {}, Ar, Br, tau
+        if est not in ("kf", "momentum"):
+            raise ValueError(f"est={est!r}: expected 'kf' or 'momentum'")
         self.reset()
 
     def reset(self):
         self.active = True
+        self.t_handover = None
         self.u_prev2 = 0.0
         if self.use_obs:
             self.obs = StateObserver(self.Ar, self.Br, self.dt, self.tau,
-                                     **{k: v for k, v in self.obs_kw.items() if k not in ("govern", "age_known")})
+                                     **{k: v for k, v in self.obs_kw.items() if k != "age_known"})
         self.sigma_b = 0.0
         if self.est == "momentum":
             self.mom = MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
@@ -276,10 +289,9 @@ class Recovery:
             xo = self.obs.step(s, psi_m - b, dpsi_m, self.u_prev, self.u_prev2, age_k)
             psi, dpsi_m = xo[1] + b, xo[3]
             v = xo[2]
-            if self.obs_kw.get("govern", False):
-                Y, w = xo[0] + self.lam * xo[1], xo[2] + self.lam * xo[3]
         e = -Y
-        if self.ptos:   # proximate time-optimal servo (Workman 1987): k1 = alpha k2^2 / 2
+        if self.ptos:   # proximate time-optimal servo (Workman 1987): k1 = alpha k2^2 / 2,
+            # so the ``k1`` parameter is not used
             a = self.kappa * self.th_b
             k1 = self.alpha * self.k2 ** 2 / 2
             if abs(e) <= a / k1:
@@ -303,6 +315,8 @@ class Recovery:
         tgt = b + th
         self.v_f += (v - self.v_f) * self.dt / (self.vtc + self.dt) if self.vtc > 0 else v - self.v_f
         ff = self.ff_psi * th + self.ffv_gain * self.ff_v * self.v_f
+        # the LQR's speed gain is not used (speed 0 in its state): the governor owns the speed,
+        # the back-EMF is in ff
         x = np.array([psi - tgt, 0.0, dpsi_m, self.u_prev - ff])
         K = self.K1 if self.t < self.catch_s else self.K2
         u = ff + float(K @ x)
@@ -316,22 +330,73 @@ class Recovery:
             self.calm_t = 0.0
         if self.calm_t >= self.calm_s or self.t >= self.max_s:
             self.active = False
+            self.t_handover = self.t
         return u
+
+
+def _model(params="paper"):
+    from twip_bringup.cmd_design import pitch_mode_models
+    from twip_sim.model import Model
+    from twip_sim.params import load_plant_params
+    pp = load_plant_params(params)
+    A, B, _ = pitch_mode_models(pp)["position"]
+    mdl = Model(pp)
+    coeffs = {k: float(np.asarray(getattr(mdl, k))) for k in ("m11", "Ml", "m12c", "m22", "Mgl")}
+    coeffs["r"] = 1.0 / float(np.asarray(mdl.inv_r))
+    return A[0], B[0], coeffs
+
+
+def catch_loop_radii(q, tau_design, delays, dt=0.025, r=0.01):
+    """|eigenvalues| of the catch LQR's linear closed loop with the motor current, per constant
+    delay (states psi, v, dpsi, i_c, u_(k-1); the speed gain unused, as in ``Recovery.step``)."""
+    A, B, _ = _model()
+    Ar, Br = reduced(A, B)
+    idx = [1, 2, 3]
+    K = catch_lqr(Ar[np.ix_(idx, idx)], Br[idx], dt, tau_design, q, r)
+    full = [1, 2, 3, 4]
+    Af, Bf = A[np.ix_(full, full)], B[full, 0]
+    out = {}
+    for tau in delays:
+        Phi, G0, G1 = zoh_delay(Af, Bf, dt, tau)
+        Ad = np.zeros((5, 5))
+        Ad[:4, :4], Ad[:4, 4] = Phi, G1
+        Bd = np.zeros(5)
+        Bd[:4], Bd[4] = G0, 1.0
+        Kf = np.array([K[0], 0.0, K[2], 0.0, K[3]])
+        out[tau] = np.sort(np.abs(np.linalg.eigvals(Ad + np.outer(Bd, Kf))))
+    return K, out
+
+
+def momentum_on_truth(seed=0, times=(0.1, 0.2, 0.3, 0.5, 1.0)):
+    """The balance point from the plant's true states of a ``high_then_gentle`` run (1 deg):
+    MomentumEstimator, and the linear form b = (kappa int int psi - (Z - Z0)) / (kappa t^2 / 2),
+    Z = s + lambda psi. Returns {t: (momentum deg, linear deg)}."""
+    A, B, coeffs = _model()
+    _, res, _ = run(seed, **PRESETS["high_then_gentle"])
+    r, dt = res.rec, res.dt
+    lam = -A[2, 4] / A[3, 4]
+    kap = A[2, 1] + lam * A[3, 1]
+    est = MomentumEstimator(coeffs, dt, age_spread=0.0)
+    mom = [est.step(p, d, s)[0] for p, d, s in zip(r["psi"], r["dpsi"], r["p"])]
+    t, psi = r["t"], r["psi"]
+    i1 = np.concatenate([[0.0], np.cumsum((psi[1:] + psi[:-1]) / 2 * dt)])
+    i2 = np.concatenate([[0.0], np.cumsum((i1[1:] + i1[:-1]) / 2 * dt)])
+    z = r["p"] + lam * psi
+    out = {}
+    for tt in times:
+        k = int(round(tt / dt))
+        lin = (kap * i2[k] - (z[k] - z[0])) / (kap * t[k] ** 2 / 2)
+        out[tt] = (math.degrees(mom[k]), math.degrees(lin))
+    return out
 
 
 def run(seed=0, bp=1.0, noise=None, sim=None, **kw):
     """One position_hold run with the recovery; returns (metrics, offline.Result, recovery)."""
-    from twip_bringup.cmd_design import pitch_mode_models
     from twip_control.cores.cascade import CascadeOutput
     from twip_sim import offline
-    from twip_sim.params import load_plant_params
     sc, st, bpv = offline.build("position_hold", "paper", seed, bp, noise, sim_overrides=sim)
-    A, B, _ = pitch_mode_models(load_plant_params("paper"))["position"]
-    from twip_sim.model import Model
-    mdl = Model(load_plant_params("paper"))
-    coeffs = {k: float(np.asarray(getattr(mdl, k))) for k in ("m11", "Ml", "m12c", "m22", "Mgl")}
-    coeffs["r"] = 1.0 / float(np.asarray(mdl.inv_r))
-    rec = Recovery(A[0], B[0], st.dt, coeffs=coeffs, **kw)
+    A, B, coeffs = _model()
+    rec = Recovery(A, B, st.dt, coeffs=coeffs, **kw)
     cas, delivered = st.cascade, st.cascade.step
 
     def step(v_ff=0.0, e_p=0.0):
@@ -372,7 +437,8 @@ PRESETS = {
     "estimated": {k: v for k, v in HIGH_THEN_GENTLE.items() if k != "b_given"},
     # third round: a state observer under the LQR (the IMU's sample age as noise), the
     # angular-momentum estimate of the balance point, a PTOS lean governor, the speed
-    # feed-forward; best of a 60-point random search on seeds 0-3 (docs/simulation.md)
+    # feed-forward; the best of two random searches (140 configurations, worst case over
+    # seeds 0-3; docs/simulation.md)
     "observer_given": dict(OBSERVER, b_given=1.0, theta_f_deg=0.9, slew_dps=30),
     "observer_estimated": dict(OBSERVER, est="momentum", theta_f_deg=0.85, th_catch_deg=0.9,
                                th_catch_s=0.5, k_sigma=1.0, q_deg=0.2, slew_dps=60,
@@ -382,21 +448,42 @@ PRESETS = {
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("preset", choices=sorted(PRESETS))
+    ap.add_argument("preset", nargs="?", choices=sorted(PRESETS))
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--delay", type=float, help="plant actuation delay, s (default 0.003)")
+    ap.add_argument("--balance-point", type=float, default=1.0, help="deg (default 1)")
+    ap.add_argument("--checks", action="store_true", help="print the model-side figures")
     a = ap.parse_args(argv)
+    if a.checks:
+        for q, tau in (((1e4, 0.01, 3.0, 0.0), 0.003), ((1e3, 0.01, 3.0, 0.0), 0.0055)):
+            K, radii = catch_loop_radii(q, tau, (0.0, 0.003, 0.005, 0.008, 0.013, 0.018))
+            print(f"catch LQR Q = diag{q}, designed for {tau * 1e3:g} ms: K = {np.round(K, 2)}")
+            for d, z in radii.items():
+                print(f"  delay {d * 1e3:4.1f} ms: |z| = {np.round(z, 3)}")
+        for t, (mom, lin) in momentum_on_truth().items():
+            print(f"true states, t = {t:.2f} s: momentum estimate {mom:.3f} deg, "
+                  f"linear lambda form {lin:.3f} deg (truth 1)")
+    if a.preset is None:
+        if not a.checks:
+            ap.error("a PRESET or --checks is needed")
+        return
+    kw = dict(PRESETS[a.preset])
+    if a.delay is not None:
+        kw["sim"] = dict(kw.get("sim", {}), actuation_delay_s=a.delay)
     for seed in range(a.seeds):
-        m, res, rec = run(seed, **PRESETS[a.preset])
+        m, res, rec = run(seed, a.balance_point, **kw)
         p, q = m["psi"], m["position"]
         rb = 1000 * float(np.min(res.rec["p"]))
         print(f"seed {seed}: psi overshoot {_f(p['overshoot_deg'], 2)} deg, settling "
               f"{_f(p['settling_time_s'], 3)} s, psi MAE/RMSE {_f(p['mae_deg'], 3)} / "
               f"{_f(p['rmse_deg'], 3)} deg, P past hold {_f(q['overshoot_mm'], 1)} mm, P MAE/RMSE "
-              f"{_f(q['mae_mm'], 1)} / {_f(q['rmse_mm'], 1)} mm, roll-back {rb:.0f} mm")
+              f"{_f(q['mae_mm'], 1)} / {_f(q['rmse_mm'], 1)} mm, roll-back {rb:.0f} mm, "
+              f"balanced {m['balanced']}")
 
 
 def _f(x, digits):
     return "-" if x is None else f"{x:.{digits}f}"
+
 
 if __name__ == "__main__":
     main()
