@@ -75,7 +75,8 @@ class MomentumEstimator:
     sigma is then a heuristic, not the estimate's standard deviation: F0, F1 are cumulative).
     """
 
-    def __init__(self, coeffs, dt, prior_deg=2.0, sigma_g=0.003, age_spread=0.0025, q_deg=None):
+    def __init__(self, coeffs, dt, prior_deg=2.0, sigma_g=0.003, age_spread=0.0025, q_deg=None,
+                 scalar_kf=False, t_gate=0.0):
         c = coeffs
         self.r, self.Ml, self.Mgl = c["r"], c["Ml"], c["Mgl"]
         self.c_s = c["m11"] * c["r"] - c["m12c"]
@@ -85,6 +86,7 @@ class MomentumEstimator:
         self.sigma_g = sigma_g
         self.g_psi = (self.c_psi + self.Ml * self.r) * age_spread   # G error per rad/s of dpsi
         self.q = None if q_deg is None else math.radians(q_deg)
+        self.scalar_kf, self.t_gate = scalar_kf, t_gate
         self.b = 0.0
         self.k = None
 
@@ -122,6 +124,16 @@ class MomentumEstimator:
             reg = sg2 / self.prior ** 2
             self.b = -F0 * F1 / (F1 * F1 + reg)
             return self.b, math.sqrt(sg2 / (F1 * F1 + reg))
+        if self.scalar_kf:   # scalar Kalman filter on b: variance propagated, q per sample
+            self.P = getattr(self, "P", self.prior ** 2) + self.q ** 2
+            self.k += 1
+            if self.k * dt < self.t_gate:   # the catch: its integration errors are large
+                return self.b, math.sqrt(self.P)
+            r = sg2 / (F1 * F1)
+            gain = self.P / (self.P + r)
+            self.b += gain * (-F0 / F1 - self.b)
+            self.P *= 1.0 - gain
+            return self.b, math.sqrt(self.P)
         # smoother: this sample's F0 + b F1 = 0 (noise sg2) against the last estimate
         w_prev, w_meas = 1.0 / self.q ** 2, F1 * F1 / sg2
         self.b = (self.b * w_prev - F0 * F1 / sg2) / (w_prev + w_meas)
@@ -185,7 +197,8 @@ class Recovery:
                  b_given=None, calm=(0.003, 0.005, 0.3), calm_s=0.5, max_s=6.0,
                  t_band=None, th_band_deg=0.4, coeffs=None, est="kf",
                  k_sigma=0.0, prior_deg=2.0, sigma_g=0.003, age_spread=0.0025,
-                 q_deg=None, obs=False, obs_kw=None, ptos=False):
+                 q_deg=None, obs=False, obs_kw=None, ptos=False, scalar_kf=False,
+                 t_gate=0.0):
         Ar, Br = reduced(A, B)
         self.lam = -A[2, 4] / A[3, 4]                 # w = v + lam dpsi: the torque cancels
         self.kappa = A[2, 1] + self.lam * A[3, 1]     # w' = kappa (psi - balance point)
@@ -207,7 +220,8 @@ class Recovery:
         self.t_band, self.th_band = t_band, math.radians(th_band_deg)
         self.est, self.coeffs, self.k_sigma = est, coeffs, k_sigma
         self.prior_deg, self.sigma_g = prior_deg, sigma_g
-        self.age_spread, self.q_deg = age_spread, q_deg
+        self.age_spread, self.q_deg, self.scalar_kf = age_spread, q_deg, scalar_kf
+        self.t_gate = t_gate
         self.ptos = ptos
         self.use_obs, self.obs_kw, self.Ar, self.Br, self.tau = obs, obs_kw or {}, Ar, Br, tau
         if est not in ("kf", "momentum"):
@@ -224,7 +238,8 @@ class Recovery:
         self.sigma_b = 0.0
         if self.est == "momentum":
             self.mom = MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
-                                         self.age_spread, self.q_deg)
+                                         self.age_spread, self.q_deg, self.scalar_kf,
+                                         self.t_gate)
         self.u_prev = 0.0
         self.t = 0.0
         self.calm_t = 0.0
@@ -443,6 +458,10 @@ PRESETS = {
     "observer_estimated": dict(OBSERVER, est="momentum", theta_f_deg=0.85, th_catch_deg=0.9,
                                th_catch_s=0.5, k_sigma=1.0, q_deg=0.2, slew_dps=60,
                                catch_s=0.8),
+    # fourth round: the momentum estimate through a scalar Kalman filter (variance propagated)
+    "observer_estimated_kf": dict(OBSERVER, est="momentum", theta_f_deg=0.9, th_catch_deg=0.9,
+                                  th_catch_s=0.5, scalar_kf=True, q_deg=0.05,
+                                  age_spread=0.005, slew_dps=60, catch_s=0.8),
 }
 
 
