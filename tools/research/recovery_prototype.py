@@ -198,7 +198,7 @@ class Recovery:
                  t_band=None, th_band_deg=0.4, coeffs=None, est="kf",
                  k_sigma=0.0, prior_deg=2.0, sigma_g=0.003, age_spread=0.0025,
                  q_deg=None, obs=False, obs_kw=None, ptos=False, scalar_kf=False,
-                 t_gate=0.0):
+                 t_gate=0.0, q_slow_deg=0.2):
         Ar, Br = reduced(A, B)
         self.lam = -A[2, 4] / A[3, 4]                 # w = v + lam dpsi: the torque cancels
         self.kappa = A[2, 1] + self.lam * A[3, 1]     # w' = kappa (psi - balance point)
@@ -221,11 +221,11 @@ class Recovery:
         self.est, self.coeffs, self.k_sigma = est, coeffs, k_sigma
         self.prior_deg, self.sigma_g = prior_deg, sigma_g
         self.age_spread, self.q_deg, self.scalar_kf = age_spread, q_deg, scalar_kf
-        self.t_gate = t_gate
+        self.t_gate, self.q_slow_deg = t_gate, q_slow_deg
         self.ptos = ptos
         self.use_obs, self.obs_kw, self.Ar, self.Br, self.tau = obs, obs_kw or {}, Ar, Br, tau
-        if est not in ("kf", "momentum"):
-            raise ValueError(f"est={est!r}: expected 'kf' or 'momentum'")
+        if est not in ("kf", "momentum", "momentum_min"):
+            raise ValueError(f"est={est!r}: expected 'kf', 'momentum' or 'momentum_min'")
         self.reset()
 
     def reset(self):
@@ -236,6 +236,11 @@ class Recovery:
             self.obs = StateObserver(self.Ar, self.Br, self.dt, self.tau,
                                      **{k: v for k, v in self.obs_kw.items() if k != "age_known"})
         self.sigma_b = 0.0
+        if self.est == "momentum_min":   # the lesser of the fast and the smoothed estimates
+            self.mom_fast = MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
+                                              self.age_spread, self.q_deg, True, self.t_gate)
+            self.mom_slow = MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
+                                              self.age_spread, self.q_slow_deg, False)
         if self.est == "momentum":
             self.mom = MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
                                          self.age_spread, self.q_deg, self.scalar_kf,
@@ -285,15 +290,20 @@ class Recovery:
         psi = psi_m + self.age * dpsi_m
         if self.use_obs and self.obs_kw.get("age_known"):   # the sample's true age (sim only)
             psi = psi_m + (0.005 if int(round(self.t / self.dt)) % 2 else 0.0) * dpsi_m
+        if self.est == "momentum_min":
+            bf, self.sigma_b = self.mom_fast.step(psi, dpsi_m, s)
+            bs, _ = self.mom_slow.step(psi, dpsi_m, s)
+            bm = min(bf, bs)
         if self.est == "momentum":
             bm, self.sigma_b = self.mom.step(psi, dpsi_m, s)
+        if self.est in ("momentum", "momentum_min"):
             if self.kf is not None:   # the filter's b follows the momentum estimate
                 x, P = self.kf
                 x[2] = bm
                 P[2, :] = P[:, 2] = 0.0
                 P[2, 2] = 1e-12
         z, w, b = self._kf(psi, dpsi_m, v, s, self.u_prev)
-        if self.est == "momentum":
+        if self.est in ("momentum", "momentum_min"):
             b = bm
         if self.b_given is not None:
             b = math.radians(self.b_given)
