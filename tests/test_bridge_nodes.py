@@ -21,6 +21,8 @@ import time
 
 import pytest
 
+from twip_bringup import launcher as L
+
 T_NS = 25_000_000
 DEG16 = math.radians(1.0 / 16.0)  # BNO055 Euler LSB (UNIT_SEL degrees)
 DPS16 = math.radians(1.0 / 16.0)  # gyro LSB in rad/s (16 LSB per dps)
@@ -41,7 +43,6 @@ def test_emulated_device_graph_balances_like_the_simulated_one(tmp_path):
     simulator (= the simulated graph) up to the MCU protocol's 1 mV command resolution."""
     import numpy as np
 
-    from twip_bringup import launcher as L
     from twip_drivers import emulated_graph as E
     from twip_sim import offline
     from twip_sim.nodes.plant_sim import get_scenario
@@ -152,7 +153,7 @@ def test_robot_mode_system_time_grid_stamps_and_wall_clock_watchdog(tmp_path):
         imu.stop()
         mcu.stop()
     for out, rc in outs:
-        assert rc == 0 and "Traceback" not in out, out
+        assert L.clean_exit(rc) and "Traceback" not in out, out
 
 
 class Plant:
@@ -296,7 +297,7 @@ def graph(tmp_path_factory):
         for name, p in procs.items():
             outs[name] = (p.communicate(timeout=20)[0], p.returncode)
         for name, (out, rc) in outs.items():
-            assert rc == 0, f"{name} exited {rc}:\n{out}"
+            assert L.clean_exit(rc), f"{name} exited {rc}:\n{out}"
             assert "Traceback" not in out, f"{name}:\n{out}"
 
 

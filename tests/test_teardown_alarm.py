@@ -3,7 +3,8 @@
 CI runs saw nodes of the emulated graph hang in rclpy's destroy_node after their summary,
 holding the GIL, until the launcher SIGKILLed them (the run then "failed"). run_node now bounds
 the teardown with a kernel alarm (node_tools.TEARDOWN_ALARM_S) after on_shutdown has finished,
-and launcher.Graph.stop reports that exit as a hung teardown, exit 0.
+and launcher.Graph.stop reports that exit as a hung teardown, exit 0 (launcher.clean_exit, which
+the tests that start node processes themselves apply too).
 """
 import signal
 import sys
@@ -36,3 +37,8 @@ def test_a_hung_teardown_ends_by_its_alarm_and_counts_as_a_clean_exit(tmp_path):
     assert "on_shutdown done" in text
     assert "Timeout (0:00:02" in text and "destroy_node" in text  # faulthandler's stacks
     assert "its DDS teardown hung" in text
+
+
+def test_clean_exit_is_the_launchers_rule_for_tests_that_start_nodes_themselves():
+    assert L.clean_exit(0) and L.clean_exit(-signal.SIGALRM)
+    assert not any(L.clean_exit(c) for c in (1, 2, -signal.SIGKILL, -signal.SIGTERM, None))

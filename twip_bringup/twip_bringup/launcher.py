@@ -188,6 +188,13 @@ class NodeDied(RuntimeError):
         self.name, self.code, self.tail = name, code, list(tail)
 
 
+
+def clean_exit(code) -> bool:
+    """A node process's exit code that counts as a clean stop: 0, or node_tools._teardown's
+    SIGALRM (its DDS teardown hung after ``on_shutdown`` and the last /diagnostics had finished;
+    docs/architecture.md). Tests that start nodes themselves use the same rule as Graph.stop."""
+    return code == 0 or code == -signal.SIGALRM
+
 class Graph:
     """The running processes of one graph; ``with Graph(...) as g:`` stops them on exit."""
 
@@ -327,7 +334,7 @@ class Graph:
             th.join(timeout=1.0)
         codes = {n: p.poll() for n, p in self.procs.items()}
         for n, c in codes.items():
-            if c == -signal.SIGALRM:  # node_tools._teardown's alarm: on_shutdown had finished
+            if c != 0 and clean_exit(c):
                 from twip_msgs_py.node_tools import TEARDOWN_ALARM_S
                 self.log(f"[launcher] {n}: its DDS teardown hung and its "
                          f"{TEARDOWN_ALARM_S:g} s alarm ended it; counted as exit 0")
