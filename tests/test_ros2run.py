@@ -13,6 +13,7 @@ import time
 
 import pytest
 
+from twip_bringup import launcher as L
 from twip_bringup.launcher import GRAPH
 
 PACKAGES = ("twip_msgs_py", "twip_control", "twip_sim", "twip_drivers", "twip_bringup")
@@ -75,4 +76,4 @@ def test_a_node_started_by_its_lib_path_joins_the_ros_graph(ament_env):
         rclpy.shutdown(context=ctx)
         os.killpg(proc.pid, signal.SIGINT)
         out = proc.communicate(timeout=20)[0]
-    assert proc.returncode == 0, out
+    assert L.clean_exit(proc.returncode), out

@@ -18,6 +18,8 @@ import time
 
 import pytest
 
+from twip_bringup import launcher as L
+
 T_NS = 25_000_000
 SRV = "/safety_supervisor/"
 
@@ -130,7 +132,7 @@ def op():
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGINT)
         out = proc.communicate(timeout=20)[0]
-        assert proc.returncode == 0, out
+        assert L.clean_exit(proc.returncode), out
         assert "Traceback" not in out, out
 
 
