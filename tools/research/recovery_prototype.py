@@ -15,7 +15,8 @@ Run from the repository root with the dev PYTHONPATH (docs/running.md):
 
 PRESET is one of PRESETS below; each prints the Table 2 metrics per seed. ``--delay S`` and
 ``--balance-point DEG`` change the plant's actuation delay and offset (the sensitivity figures);
-``--checks`` prints the two model-side figures of the docs (catch-loop spectral radii by delay,
+``--plant KEY=VALUE`` changes a plant parameter (the grid corners; the recovery keeps the
+nominal model); ``--checks`` prints the two model-side figures of the docs (catch-loop spectral radii by delay,
 the momentum estimate on the plant's true states).
 """
 import argparse
@@ -415,11 +416,13 @@ def momentum_on_truth(seed=0, times=(0.1, 0.2, 0.3, 0.5, 1.0)):
     return out
 
 
-def run(seed=0, bp=1.0, noise=None, sim=None, **kw):
-    """One position_hold run with the recovery; returns (metrics, offline.Result, recovery)."""
+def run(seed=0, bp=1.0, noise=None, sim=None, plant=None, **kw):
+    """One position_hold run with the recovery; returns (metrics, offline.Result, recovery).
+    ``plant``: overrides of the plant's parameters (the recovery keeps the nominal model's)."""
     from twip_control.cores.cascade import CascadeOutput
     from twip_sim import offline
-    sc, st, bpv = offline.build("position_hold", "paper", seed, bp, noise, sim_overrides=sim)
+    sc, st, bpv = offline.build("position_hold", "paper", seed, bp, noise, sim_overrides=sim,
+                                plant_overrides=plant)
     A, B, coeffs = _model()
     rec = Recovery(A, B, st.dt, coeffs=coeffs, **kw)
     cas, delivered = st.cascade, st.cascade.step
@@ -482,6 +485,8 @@ def main(argv=None):
     ap.add_argument("--delay", type=float, help="plant actuation delay, s (default 0.003)")
     ap.add_argument("--balance-point", type=float, default=1.0, help="deg (default 1)")
     ap.add_argument("--checks", action="store_true", help="print the model-side figures")
+    ap.add_argument("--plant", action="append", default=[], metavar="KEY=VALUE",
+                    help="a plant parameter override, e.g. l=0.4 (repeatable; the grid corners)")
     a = ap.parse_args(argv)
     if a.checks:
         for q, tau in (((1e4, 0.01, 3.0, 0.0), 0.003), ((1e3, 0.01, 3.0, 0.0), 0.0055)):
@@ -499,8 +504,14 @@ def main(argv=None):
     kw = dict(PRESETS[a.preset])
     if a.delay is not None:
         kw["sim"] = dict(kw.get("sim", {}), actuation_delay_s=a.delay)
+    plant = {}
+    for item in a.plant:
+        key, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--plant {item!r}: expected KEY=VALUE")
+        plant[key] = float(value)
     for seed in range(a.seeds):
-        m, res, rec = run(seed, a.balance_point, **kw)
+        m, res, rec = run(seed, a.balance_point, plant=plant or None, **kw)
         p, q = m["psi"], m["position"]
         rb = 1000 * float(np.min(res.rec["p"]))
         print(f"seed {seed}: psi overshoot {_f(p['overshoot_deg'], 2)} deg, settling "
