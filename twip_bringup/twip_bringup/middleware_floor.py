@@ -34,7 +34,7 @@ RESULT_MARK = "floor result: "  # plant_sim's line with the JSON figures
 LOCKSTEP_DEADLINE_S = 0.25  # a lockstep sample unanswered this long counts as lost
 WARMUP = 20  # first samples left out of the latency figures (caches, first matches)
 LOCKSTEP_SAMPLES = 2000  # floor()'s defaults (`twip bench` prints them)
-REALTIME_SAMPLES = 800   # 20 s at the control rate
+REALTIME_SAMPLES = 800   # samples of the control rate (20 s at 40 Hz)
 # plant_sim publishes /clock, then starts the sample's clock (its `sent` time) and publishes the
 # device readings, handrail first (the longest chain); the ground truth goes out last
 PLANT_OUTPUTS = ("clock", "device_handrail", "device_imu", "device_encoders", "ground_truth")
