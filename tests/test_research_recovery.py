@@ -16,6 +16,8 @@ import pathlib
 import numpy as np
 import pytest
 
+from table2 import table2_ok
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
@@ -53,18 +55,12 @@ def test_estimated_balance_point_trades_settling_for_position(proto):
     assert psi["settling_time_s"] > 2.84                            # missed
 
 
-TABLE2 = {"psi": {"rise_time_s": 0.40, "settling_time_s": 2.84, "overshoot_deg": 0.97,
-                  "mae_deg": 0.178, "rmse_deg": 0.216},
-          "position": {"overshoot_mm": 11.0, "mae_mm": 8.9, "rmse_mm": 9.3}}
-
-
 def _misses(m):
-    return sorted(f"{g}.{k}" for g, b in TABLE2.items() for k, lim in b.items()
-                  if m[g][k] is None or m[g][k] > lim)
+    return sorted(k for k, ok in table2_ok(m).items() if not ok)
 
 
 def test_observer_round_meets_table2_only_with_the_balance_point_given(proto):
     given, _, _ = proto.run(0, **proto.PRESETS["observer_given"])
     estimated, _, _ = proto.run(0, **proto.PRESETS["observer_estimated"])
     assert _misses(given) == []
-    assert _misses(estimated) == ["psi.settling_time_s"]
+    assert _misses(estimated) == ["settling"]

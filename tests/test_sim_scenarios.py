@@ -11,6 +11,8 @@ import math
 import numpy as np
 import pytest
 
+from table2 import table2_ok
+
 from twip_sim import offline
 
 DELIVERED = (None, None, None)
@@ -63,20 +65,9 @@ def test_velocity_fig6_finds_the_balance_point(tuning):
     assert m["final_speed_mps"] < 0.02
 
 
-def _table2_ok(m):
-    p, q = m["psi"], m["position"]
-    return {"rise": p["rise_time_s"] is not None and p["rise_time_s"] <= 0.40,
-            "settling": p["settling_time_s"] is not None and p["settling_time_s"] <= 2.84,
-            "psi_mae": p["mae_deg"] is not None and p["mae_deg"] <= 0.178,
-            "psi_rmse": p["rmse_deg"] is not None and p["rmse_deg"] <= 0.216,
-            "p_mae": q["mae_mm"] is not None and q["mae_mm"] <= 8.9,
-            "p_rmse": q["rmse_mm"] is not None and q["rmse_mm"] <= 9.3,
-            "psi_overshoot": p["overshoot_deg"] <= 0.97, "p_overshoot": q["overshoot_mm"] <= 11}
-
-
 def test_position_hold_delivered_meets_table2_psi_bounds():
     m = sim("position_hold", DELIVERED).metrics
-    ok = _table2_ok(m)
+    ok = table2_ok(m)
     assert m["balanced"]
     assert all(ok[k] for k in ("rise", "settling", "psi_mae", "psi_rmse")), m
 
@@ -85,19 +76,19 @@ def test_position_hold_delivered_position_overshoot_within_table2():
     """P overshoot = how far the robot comes back past the hold point after the recovery
     roll-back (metrics.position_overshoot; the reading of Table 2 that fits both places)."""
     m = sim("position_hold", DELIVERED).metrics
-    assert _table2_ok(m)["p_overshoot"], m["position"]
+    assert table2_ok(m)["p_overshoot"], m["position"]
     assert m["position_max_excursion_mm"] > 100  # the roll-back itself (>= ~107 mm, physics)
 
 
 @pytest.mark.xfail(strict=True, reason=XF_RECOVERY)
 def test_position_hold_psi_overshoot_within_table2():
-    ok = _table2_ok(sim("position_hold", DELIVERED).metrics)
+    ok = table2_ok(sim("position_hold", DELIVERED).metrics)
     assert ok["psi_overshoot"]
 
 
 @pytest.mark.xfail(strict=True, reason=XF_POSITION)
 def test_position_hold_delivered_position_errors_within_table2():
-    ok = _table2_ok(sim("position_hold", DELIVERED).metrics)
+    ok = table2_ok(sim("position_hold", DELIVERED).metrics)
     assert ok["p_mae"] and ok["p_rmse"]
 
 
@@ -105,13 +96,13 @@ def test_position_hold_nominal_tuning_meets_table2_position_errors():
     """The nominal-plant tuning (docs/simulation.md) meets P MAE/RMSE, at the price of
     robustness (not every plant of the grid settles with it)."""
     m = sim("position_hold", NOMINAL).metrics
-    ok = _table2_ok(m)
+    ok = table2_ok(m)
     assert all(ok[k] for k in ("rise", "settling", "psi_mae", "psi_rmse", "p_mae", "p_rmse")), m
 
 
 @pytest.mark.xfail(strict=True, reason=XF_VELOCITY_LOOP)
 def test_position_hold_paper_gains_settle_within_table2():
-    ok = _table2_ok(sim("position_hold", PAPER).metrics)
+    ok = table2_ok(sim("position_hold", PAPER).metrics)
     assert ok["settling"] and ok["p_mae"]
 
 

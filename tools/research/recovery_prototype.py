@@ -89,6 +89,7 @@ class MomentumEstimator:
         self.q = None if q_deg is None else math.radians(q_deg)
         self.scalar_kf, self.t_gate = scalar_kf, t_gate
         self.b = 0.0
+        self.P = self.prior ** 2   # the scalar Kalman filter's variance of b
         self.k = None
 
     def step(self, psi, dpsi, s):
@@ -126,7 +127,7 @@ class MomentumEstimator:
             self.b = -F0 * F1 / (F1 * F1 + reg)
             return self.b, math.sqrt(sg2 / (F1 * F1 + reg))
         if self.scalar_kf:   # scalar Kalman filter on b: variance propagated, q per sample
-            self.P = getattr(self, "P", self.prior ** 2) + self.q ** 2
+            self.P += self.q ** 2
             self.k += 1
             if self.k * dt < self.t_gate:   # the catch: its integration errors are large
                 return self.b, math.sqrt(self.P)
@@ -196,7 +197,7 @@ class Recovery:
                  vmax=5.0, q2=None, tau2=None, catch_s=0.5, vtc=0.1, th_catch_deg=0.9,
                  th_catch_s=0.3, ffv_gain=0.0, qbig=0.5, rw_sd=1.0, slew_dps=30.0,
                  b_given=None, calm=(0.003, 0.005, 0.3), calm_s=0.5, max_s=6.0,
-                 t_band=None, th_band_deg=0.4, coeffs=None, est="kf",
+                 coeffs=None, est="kf",
                  k_sigma=0.0, prior_deg=2.0, sigma_g=0.003, age_spread=0.0025,
                  q_deg=None, obs=False, obs_kw=None, ptos=False, scalar_kf=False,
                  t_gate=0.0, q_slow_deg=0.2):
@@ -208,7 +209,7 @@ class Recovery:
         self.K1 = catch_lqr(As, Bs, dt, tau, q, r)
         self.K2 = self.K1 if q2 is None else catch_lqr(As, Bs, dt, tau2 or tau, q2, r)
         self.catch_s = catch_s
-        self.vtc = vtc
+        self.v_alpha = dt / (vtc + dt)   # speed low-pass factor for the back-EMF feed-forward
         self.th_catch, self.th_catch_s = math.radians(th_catch_deg), th_catch_s
         # steady lean: psi'' = 0 at psi = th, dpsi = 0, speed v:  a31 th + a32 v + b3 u = 0
         self.ff_psi, self.ff_v = -As[2, 0] / Bs[2], -As[2, 1] / Bs[2]
@@ -218,7 +219,6 @@ class Recovery:
         self.calm, self.calm_s, self.max_s = calm, calm_s, max_s
         self.qbig, self.b_given, self.ffv_gain = qbig, b_given, ffv_gain
         self.rw_sd, self.slew = rw_sd, math.radians(slew_dps) * dt
-        self.t_band, self.th_band = t_band, math.radians(th_band_deg)
         self.est, self.coeffs, self.k_sigma = est, coeffs, k_sigma
         self.prior_deg, self.sigma_g = prior_deg, sigma_g
         self.age_spread, self.q_deg, self.scalar_kf = age_spread, q_deg, scalar_kf
@@ -237,15 +237,13 @@ class Recovery:
             self.obs = StateObserver(self.Ar, self.Br, self.dt, self.tau,
                                      **{k: v for k, v in self.obs_kw.items() if k != "age_known"})
         self.sigma_b = 0.0
+        def mom(q_deg, scalar_kf):
+            return MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
+                                     self.age_spread, q_deg, scalar_kf, self.t_gate)
         if self.est == "momentum_min":   # the lesser of the fast and the smoothed estimates
-            self.mom_fast = MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
-                                              self.age_spread, self.q_deg, True, self.t_gate)
-            self.mom_slow = MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
-                                              self.age_spread, self.q_slow_deg, False)
+            self.mom_fast, self.mom_slow = mom(self.q_deg, True), mom(self.q_slow_deg, False)
         if self.est == "momentum":
-            self.mom = MomentumEstimator(self.coeffs, self.dt, self.prior_deg, self.sigma_g,
-                                         self.age_spread, self.q_deg, self.scalar_kf,
-                                         self.t_gate)
+            self.mom = mom(self.q_deg, self.scalar_kf)
         self.u_prev = 0.0
         self.t = 0.0
         self.calm_t = 0.0
@@ -261,7 +259,7 @@ class Recovery:
         wm = v + lam * dpsi
         if self.kf is None:
             x = np.array([z, 0.0, 0.0])
-            P = np.diag([1e-6, 1e-6, math.radians(2.0) ** 2])
+            P = np.diag([1e-6, 1e-6, math.radians(self.prior_deg) ** 2])
             self.kf = [x, P]
             self.psi_prev = psi
             return x
@@ -288,9 +286,10 @@ class Recovery:
         return x
 
     def step(self, psi_m, dpsi_m, v, s):
-        psi = psi_m + self.age * dpsi_m
-        if self.use_obs and self.obs_kw.get("age_known"):   # the sample's true age (sim only)
-            psi = psi_m + (0.005 if int(round(self.t / self.dt)) % 2 else 0.0) * dpsi_m
+        age_k = None   # the sample's true age (sim only: 100 Hz IMU ticks aligned with t = 0)
+        if self.use_obs and self.obs_kw.get("age_known"):
+            age_k = 0.005 if int(round(self.t / self.dt)) % 2 else 0.0
+        psi = psi_m + (self.age if age_k is None else age_k) * dpsi_m
         if self.est == "momentum_min":
             bf, self.sigma_b = self.mom_fast.step(psi, dpsi_m, s)
             bs, _ = self.mom_slow.step(psi, dpsi_m, s)
@@ -310,8 +309,6 @@ class Recovery:
             b = math.radians(self.b_given)
         Y = z - self.lam * b          # s + lam (psi - b)
         if self.use_obs:
-            k = int(round(self.t / self.dt))
-            age_k = (0.005 if k % 2 else 0.0) if self.obs_kw.get("age_known") else None
             xo = self.obs.step(s, psi_m - b, dpsi_m, self.u_prev, self.u_prev2, age_k)
             psi, dpsi_m = xo[1] + b, xo[3]
             v = xo[2]
@@ -331,15 +328,12 @@ class Recovery:
             f = lin if abs(lin) < abs(sq) else sq
         th = self.k2 * (f - w) / self.kappa
         thf = (self.th_catch if self.t < self.th_catch_s else self.th_f) - self.k_sigma * self.sigma_b
-        thb = self.th_b
-        if self.t_band is not None and self.t >= self.t_band:
-            thf = thb = self.th_band
-        th = min(max(th, -thb), thf)
+        th = min(max(th, -self.th_b), thf)
         th = min(max(th, self.th_prev - self.slew), self.th_prev + self.slew)
         self.th_prev = th
         self.theta_c, self.b_hat, self.Y, self.w = th, b, Y, w
         tgt = b + th
-        self.v_f += (v - self.v_f) * self.dt / (self.vtc + self.dt) if self.vtc > 0 else v - self.v_f
+        self.v_f += (v - self.v_f) * self.v_alpha   # vtc = 0: alpha = 1, no filter
         ff = self.ff_psi * th + self.ffv_gain * self.ff_v * self.v_f
         # the LQR's speed gain is not used (speed 0 in its state): the governor owns the speed,
         # the back-EMF is in ff

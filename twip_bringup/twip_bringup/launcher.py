@@ -188,12 +188,12 @@ class NodeDied(RuntimeError):
         self.name, self.code, self.tail = name, code, list(tail)
 
 
-
 def clean_exit(code) -> bool:
     """A node process's exit code that counts as a clean stop: 0, or node_tools._teardown's
     SIGALRM (its DDS teardown hung after ``on_shutdown`` and the last /diagnostics had finished;
-    docs/architecture.md). Tests that start nodes themselves use the same rule as Graph.stop."""
+    docs/safety.md). Tests that start nodes themselves use the same rule as Graph.stop."""
     return code == 0 or code == -signal.SIGALRM
+
 
 class Graph:
     """The running processes of one graph; ``with Graph(...) as g:`` stops them on exit."""
