@@ -26,6 +26,9 @@ cascade:
     outer_gate_deg: 0.0            # hold psi_ref while V_psi saturates or |psi_ref - psi| > gate (0 = off)
     pitch_to_accel_mps2: 5.03      # stale encoders: v' = this x (psi - balance point) carries the
                                    # speed on (linear pitch model, paper params; docs/safety.md)
+    momentum_lever_m: 0.4956       # lambda: the velocity loop regulates w = v + lambda dpsi, the speed
+                                   # of the angular momentum about the wheel contact (paper params;
+                                   # docs/model.md "The momentum speed"; 0 = the wheel speed v)
     balance:
       voltage_limit_v: 5.0         # |V_psi| <= 5 V, Section 3 (Fig. 4a: hardware constraint)
       anti_windup: observer        # observer | hanus | none (cores/lti.py; the delivered psi
@@ -34,7 +37,9 @@ cascade:
       aw_r: 1.0
     velocity:
       psi_ref_limit_deg: 3.0       # |psi_ref| <= 3 deg, Section 4.1
-      tracking_time_s: 0.0         # back-calculation time; 0 = integral time kp/ki of Eq. (15)
+      tracking_time_s: 0.15        # back-calculation time (0 = the integral time kp/ki of Eq. 15,
+                                   # 1.6 s): 0.15 s unwinds the integrator within ~6 samples
+                                   # after a stop at the angle limit (walk-assist release)
       initial_psi_ref_deg: 0.0     # integrator start (the balance point is unknown: 0)
       speed_filter_tc_s: 0.2       # low-pass on the measured speed (0 = off, the paper's loop;
                                    # 0.2 s with the delivered outer loops, config/design.yaml)

@@ -146,3 +146,30 @@ def test_cascade_phases_must_alternate():
     cas.odometry(0.01, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0)
     out = cas.step(0.0)
     assert out.v_ref == 0.0 and out.p == 0.0 and abs(out.v_psi) <= 5.0
+
+
+def test_velocity_loop_regulates_the_momentum_speed():
+    # cascade.momentum_lever_m = lambda: the velocity loop is fed w = v + lambda dpsi, so a pitch
+    # rate with the wheels at rest moves psi_ref exactly as that speed would (docs/model.md)
+    cfg = CC.load_control_config()
+    lam = cfg["cascade"]["momentum_lever_m"]
+    assert lam > 0
+    out = {}
+    for lever in (0.0, lam):
+        c = CC.load_control_config(overrides={"cascade": {"momentum_lever_m": lever,
+                                                          "loops": "velocity"}})
+        cas = CC.build_cascade(c)
+        # pitching at 0.4 rad/s with the wheels still: the encoders (relative to the body) turn
+        # at -0.4 rad/s, so the odometry's v is 0
+        od = cas.odometry(0.0, 0.4, 0.0, 0.0, 0.0, 0.0, -0.4, -0.4)
+        assert od.v == 0.0
+        out[lever] = cas.step(0.0).psi_ref
+    ref = VelocityLoop(cas.velocity.kp, cas.velocity.ki, cas.velocity.dt, math.radians(3.0),
+                       cas.velocity.tt, speed_filter_tc_s=cfg["cascade"]["velocity"][
+                           "speed_filter_tc_s"])
+    assert out[0.0] == 0.0
+    assert out[lam] == pytest.approx(ref.step(0.0, lam * 0.4)) and out[lam] < 0
+    for bad in (-0.1, 2.0, True, "0.5"):
+        with pytest.raises(ParamError, match="cascade.momentum_lever_m"):
+            CC.build_cascade(CC.load_control_config(
+                overrides={"cascade": {"momentum_lever_m": bad}}))

@@ -119,31 +119,40 @@ def test_cascade_with_outer_loops_stable():
 
 
 def test_cascade_delivered_outer_loops_with_speed_filter():
-    # the shipped outer loops (config/design.yaml, 0.2 s speed low-pass of config/control.yaml)
-    # around the delivered balance loop: stable on the nominal and the corners, better phase
-    # margin than Eq. (15) has; the filter is needed: without it the same gains feed the balance
-    # loop's fast wheel-speed corrections back into psi_ref and the linear cascade is unstable
+    # the shipped outer loops (config/design.yaml; the 0.2 s speed low-pass and the momentum
+    # speed w = v + lambda dpsi of config/control.yaml) around the delivered balance loop: stable
+    # on the nominal and the corners, better phase margin than Eq. (15) has. On the wheel speed
+    # (lambda = 0) the filter is needed: without it the same gains feed the balance loop's fast
+    # wheel-speed corrections back into psi_ref and the linear cascade is unstable; the momentum
+    # speed does not carry them (the motor torque cancels in it), and the unfiltered loop is
+    # stable too (the filter stays for the IMU sample age, docs/simulation.md)
     from twip_control.cores.config import load_control_config
     from twip_control.design.cascade import cascade_check, closed_loop_matrices
     from twip_control.design.config import load_design_config
 
     c = load_design_config()
-    tc = load_control_config()["cascade"]["velocity"]["speed_filter_tc_s"]
-    assert tc > 0
+    cas = load_control_config()["cascade"]
+    tc, lev = cas["velocity"]["speed_filter_tc_s"], cas["momentum_lever_m"]
+    assert tc > 0 and lev > 0
     args = (c["velocity"]["kp"], c["velocity"]["ki"], c["position"]["kp"], [0.0, 0.005])
     nominal, corners = _pitch_modes_corners()
     K = balance_controller()
-    r = cascade_check(corners, K, *args, margins=False, speed_filter_tc_s=tc)
+    kw = {"speed_filter_tc_s": tc, "momentum_lever_m": lev}
+    r = cascade_check(corners, K, *args, margins=False, **kw)
     assert all(v["all_stable"] for v in r.values()), r
-    r = cascade_check(nominal, K, *args, margins=True, speed_filter_tc_s=tc)
+    r = cascade_check(nominal, K, *args, margins=True, **kw)
     assert all(v["all_stable"] for v in r.values()), r
     assert r["velocity"]["worst_phase_margin_deg"] > 40 and r["velocity"]["worst_gain_margin_db"] > 4
     assert r["position"]["worst_gain_margin_db"] > 10
     A, B, C = nominal["position"]
-    M0 = closed_loop_matrices(A, B, C, K, *args[:3], "position", 0.0)
-    M1 = closed_loop_matrices(A, B, C, K, *args[:3], "position", 0.0, speed_filter_tc_s=tc)
-    e0, e1 = (np.max(np.abs(np.linalg.eigvals(m[0]))) for m in (M0, M1))
-    assert e1 < 1 < e0
+
+    def rho(**k):
+        return np.max(np.abs(np.linalg.eigvals(
+            closed_loop_matrices(A, B, C, K, *args[:3], "position", 0.0, **k)[0])))
+    assert rho(speed_filter_tc_s=tc) < 1 < rho()
+    assert rho(momentum_lever_m=lev) < 1 and rho(**kw) < 1
+    with pytest.raises(ValueError, match="momentum_lever_m"):
+        rho(momentum_lever_m=-0.1)
 
 
 def test_origin_pair_reflect_keeps_magnitude():

@@ -124,6 +124,38 @@ def test_linearization_decouples_eq22(paper):
         assert abs(H[PHI, 0]) > 0 and abs(H[Y, 0]) < 1e-12
 
 
+def test_momentum_speed_cancels_the_motors(paper):
+    """w = v + lambda dpsi: on the nonlinear model the wheel torques (motor current, back-EMF,
+    friction) cancel in r (M1) + (M2), so upright w' = 0 whatever the motors do, and leaning
+    at rest w' = kappa sin psi; the config's cascade values are the paper set's lambda and kappa
+    to the digits written."""
+    from twip_control.cores.config import load_control_config
+    lam, kap = model.momentum_speed_coeffs(paper)
+    mdl = model.Model(paper)
+    rng = np.random.default_rng(3)
+    il, ir = model.STATE_NAMES.index("i_l"), model.STATE_NAMES.index("i_r")
+    for psi in (0.0, 0.03):
+        for _ in range(4):
+            x = model.upright_state()
+            x[PSI], x[il], x[ir] = psi, rng.uniform(-3, 3), rng.uniform(-3, 3)
+            if psi == 0.0:                      # moving: the centripetal terms carry sin psi
+                x[V], x[DPSI] = rng.uniform(-1, 1), rng.uniform(-2, 2)
+            x0 = x.copy()
+            x0[il] = x0[ir] = 0.0
+            u = rng.uniform(-5, 5, 2)
+            d, d0 = mdl.deriv(x, v_left=u[0], v_right=u[1]), mdl.deriv(x0, 0.0, 0.0)
+            assert abs(d[V] - d0[V]) > 1e-2      # the motor currents do move the wheels
+            for dd in (d, d0):
+                # exact upright; leaning, m12 carries cos psi while lambda is psi = 0's
+                assert dd[V] + lam * dd[DPSI] == pytest.approx(kap * math.sin(psi),
+                                                               rel=5e-3, abs=1e-9)
+    A, _ = model.jacobians(paper)
+    assert -A[V, il] / A[DPSI, il] == pytest.approx(lam, rel=1e-9)
+    cas = load_control_config()["cascade"]
+    assert cas["momentum_lever_m"] == pytest.approx(lam, abs=5e-5)
+    assert cas["pitch_to_accel_mps2"] == pytest.approx(kap, abs=5e-3)
+
+
 def test_channel_functions_equal_numerical_linearization(paper):
     import control
     ss = model.linearize(paper)

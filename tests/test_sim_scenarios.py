@@ -22,16 +22,17 @@ _cache = {}
 
 XF_VELOCITY_LOOP = ("Eq. (15) C_v gives the velocity loop a damping ratio of about 0.2 on this "
                     "plant (v' ~ 5 m/s^2/rad x psi): speed overshoots ~80 %, stops take metres")
-XF_POSITION = ("the delivered tuning keeps C_p at 0.5 so that all 1331 plants settle; the "
-               "position then returns from the recovery roll-back in ~6 s and psi settles at "
-               "0.8 s, so P MAE/RMSE after settling are 23/34 mm; the nominal-tuned outer loops "
-               "reach 4.4/7.3 mm but leave 415 plants unsettled (docs/simulation.md)")
+XF_POSITION = ("the delivered tuning keeps C_p at 0.5 so that all 1331 plants settle; psi settles "
+               "at ~1.8 s with the robot still ~130 mm behind the hold point, and the return "
+               "waits for the velocity integrator to learn the 1 deg balance point, so P "
+               "MAE/RMSE after settling are 23/41 mm; the nominal-tuned outer loops reach "
+               "4.4/7.3 mm but leave 415 plants unsettled (docs/simulation.md)")
 XF_RECOVERY = ("recovering from psi(0) = -9.5 deg the delivered balance loop alone (psi_ref = 0) "
-               "overshoots its reference by ~3 deg (a fast bump after the -5 V saturation) and "
-               "the outer loops push psi_ref to its 3 deg limit: 5.3 deg. Open-loop optimal "
+               "overshoots its reference by ~2 deg (a fast bump after the -5 V saturation); on "
+               "the momentum speed the outer loops add little to it: 1.64 deg (on the wheel "
+               "speed they push psi_ref to its 3 deg limit: 5.35 deg). Open-loop optimal "
                "voltages (LP on the linear pitch mode, 40 Hz ZOH, |V_psi| <= 5 V) reach 0.97 deg "
-               "with P MAE 0, so it is the SISO psi-error loop structure, not physics; gating, "
-               "psi_ref limits, reference slew/dip shaping reach 2.0-2.3 deg at best "
+               "with P MAE 0; it needs a full-state catch, prototyped and not shipped "
                "(docs/simulation.md, 'Table 2 overshoots')")
 
 
@@ -78,6 +79,21 @@ def test_position_hold_delivered_position_overshoot_within_table2():
     m = sim("position_hold", DELIVERED).metrics
     assert table2_ok(m)["p_overshoot"], m["position"]
     assert m["position_max_excursion_mm"] > 100  # the roll-back itself (>= ~107 mm, physics)
+
+
+def test_momentum_speed_keeps_the_outer_loops_out_of_the_catch():
+    """On the wheel speed (the loop delivered before, with the integral time as tracking time)
+    the velocity loop sees the catch's 1 m/s roll-back and leans psi_ref to its 3 deg limit
+    (overshoot > 5 deg); on the momentum speed (the default) the overshoot is under 2 deg, below
+    the balance loop's own bump, and the robot rolls back less."""
+    wheel = offline.parse_sets(("cascade.momentum_lever_m=0.0",
+                                "cascade.velocity.tracking_time_s=0.0"))
+    m0, m1 = (sim("position_hold", t).metrics for t in (wheel, DELIVERED))
+    assert m0["psi"]["overshoot_deg"] > 5.0
+    assert m1["psi"]["overshoot_deg"] < 2.0
+    assert m1["position_max_excursion_mm"] < m0["position_max_excursion_mm"] - 5.0
+    bal = sim("balance", DELIVERED).metrics["psi"]["overshoot_deg"]
+    assert m1["psi"]["overshoot_deg"] < bal
 
 
 @pytest.mark.xfail(strict=True, reason=XF_RECOVERY)

@@ -112,8 +112,10 @@ def design_report(params_name: str = "paper", cfg=None, progress: bool = False,
         c = load_design_config(cfg)
         plants = sweep_plants(params_name, c, friction)
         from twip_control.cores.config import load_control_config
-        tc = load_control_config()["cascade"]["velocity"]["speed_filter_tc_s"]
-        rep = build_report(plants, c, progress=progress, speed_filter_tc_s=float(tc))
+        casc = load_control_config()["cascade"]
+        rep = build_report(plants, c, progress=progress,
+                           speed_filter_tc_s=float(casc["velocity"]["speed_filter_tc_s"]),
+                           momentum_lever_m=float(casc["momentum_lever_m"]))
         rep["gap_sweep"]["friction"] = friction
     finally:
         if limiter is not None:

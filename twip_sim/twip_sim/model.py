@@ -207,6 +207,22 @@ def pitch_channel_coeffs(params: PlantParams):
     return num, den
 
 
+def momentum_speed_coeffs(params: PlantParams):
+    """(lambda, kappa) of the momentum speed w = v + lambda dpsi at psi = 0 (batched).
+
+    r (M1) + (M2): the wheel torques, and with them the motor current, back-EMF and friction,
+    cancel, leaving (m11 r + m12) v' + (m12 r + m22) psi'' = M g l sin psi + pushes. Divided by
+    (m11 r + m12): w' = kappa sin psi, lambda = (m12 r + m22) / (m11 r + m12), kappa = M g l /
+    (m11 r + m12) (docs/model.md, "The momentum speed"). config/control.yaml carries the paper
+    set's values as cascade.momentum_lever_m and cascade.pitch_to_accel_mps2.
+    """
+    m = Model(params)
+    r = 1.0 / m.inv_r
+    m12 = m.Ml - m.m12c
+    den = m.m11 * r + m12
+    return (m12 * r + m.m22) / den, m.Mgl / den
+
+
 def yaw_channel_coeffs(params: PlantParams):
     """Closed-form phi/V_phi (mixer V_l = +V_phi/2, V_r = -V_phi/2): (num (..., 1), den (..., 4))."""
     m = Model(params)

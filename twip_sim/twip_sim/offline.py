@@ -36,24 +36,30 @@ RECORD = ("t", "v_left", "v_right", "v_psi", "v_phi", "psi_ref", "v_ref", "p_ref
 
 
 # Outer-loop tunings (docs/simulation.md, "Results"). The shipped default (config/design.yaml
-# design.velocity/position + the 0.2 s speed low-pass of config/control.yaml) keeps every plant of
-# the 11^3 grid settling and meets the walk-assist/go-to behaviour. The paper's Eq. (15)/(19)
-# gains (design.paper_outer_loops, no speed filter) give a velocity loop damping of about 0.2 on
-# this plant: selectable with paper_outer_loop_sets(). NOMINAL is tuned on the nominal plant only
-# (better Table 2 position errors, but 415 of the 1331 plants then do not settle within 15 s).
+# design.velocity/position + config/control.yaml's 0.2 s speed low-pass, 0.15 s tracking time and
+# the momentum speed) keeps every plant of the 11^3 grid settling and meets the walk-assist/go-to
+# behaviour. The paper's Eq. (15)/(19) gains (design.paper_outer_loops, no speed filter, wheel
+# speed) give a velocity loop damping of about 0.2 on this plant: selectable with
+# paper_outer_loop_sets(). NOMINAL is tuned on the nominal plant only, on the wheel speed with
+# the integral time as tracking time (better Table 2 position errors, but 415 of the 1331 plants
+# then do not settle within 15 s).
 NOMINAL_OUTER_LOOPS = ("design.velocity.kp=0.2", "design.velocity.ki=0.15",
-                       "design.position.kp=1.0", "cascade.velocity.speed_filter_tc_s=0.2")
+                       "design.position.kp=1.0", "cascade.velocity.speed_filter_tc_s=0.2",
+                       "cascade.momentum_lever_m=0.0", "cascade.velocity.tracking_time_s=0.0")
 
 
 def paper_outer_loop_sets() -> tuple:
     """``--set`` overrides selecting the paper's C_v (Eq. 15) and C_p (Eq. 19) from
-    config/design.yaml ``design.paper_outer_loops``, without the speed low-pass."""
+    config/design.yaml ``design.paper_outer_loops``, without the speed low-pass, on the wheel
+    speed (Fig. 6a) instead of the momentum speed, the integral time as the anti-windup
+    tracking time (the paper specifies none)."""
     from twip_control.design.config import load_design_config
     po = load_design_config()["paper_outer_loops"]
     return (f"design.velocity.kp={po['velocity']['kp']!r}",
             f"design.velocity.ki={po['velocity']['ki']!r}",
             f"design.position.kp={po['position']['kp']!r}",
-            "cascade.velocity.speed_filter_tc_s=0.0")
+            "cascade.velocity.speed_filter_tc_s=0.0", "cascade.momentum_lever_m=0.0",
+            "cascade.velocity.tracking_time_s=0.0")
 
 
 def parse_sets(items) -> tuple:

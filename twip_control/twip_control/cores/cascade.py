@@ -24,7 +24,7 @@ from .position import PositionLoop
 from .velocity import VelocityLoop
 
 KEYS = ("loops", "outer_gate_deg", "balance", "velocity", "position", "odometry",
-        "pitch_to_accel_mps2")
+        "pitch_to_accel_mps2", "momentum_lever_m")
 LOOPS = ("position", "velocity", "balance")
 
 
@@ -40,9 +40,19 @@ class CascadeOutput(NamedTuple):
 class CascadeCore:
     def __init__(self, balance: BalanceLoop, velocity: VelocityLoop, position: PositionLoop,
                  odometry: Odometry, loops: str = "position", outer_gate_deg: float = 0.0,
-                 pitch_to_accel_mps2: float = 0.0):
+                 pitch_to_accel_mps2: float = 0.0, momentum_lever_m: float = 0.0):
         """loops: which outer loops run. ``position`` (Fig. 8/11, the default), ``velocity``
-        (Fig. 6a: V_ref = v_ff, no position loop) or ``balance`` (Fig. 4a: psi_ref = 0)."""
+        (Fig. 6a: V_ref = v_ff, no position loop) or ``balance`` (Fig. 4a: psi_ref = 0).
+
+        momentum_lever_m: lambda (m) of the speed the velocity loop regulates, w = v + lambda
+        dpsi (0 = the wheel speed v, the paper's Fig. 6a). With lambda = (m12 r + m22) /
+        (m11 r + m12) of the pitch equations, w is the angular momentum about the wheel contact
+        per unit of (m11 r + m12): the motor torque drops out of it, and w' = kappa (psi -
+        balance point) (docs/model.md, "The momentum speed"). So w carries the motion of the whole
+        robot and not the wheels' fast corrections under the body: during a catch from -9.5
+        deg v swings by more than 1 m/s while w moves by a tenth of that, and the velocity loop
+        no longer leans the robot 3 deg forward against a roll-back the balance loop needs.
+        In steady motion (dpsi = 0) w = v."""
         if loops not in LOOPS:
             raise ParamError(f"cascade.loops={loops!r}: expected one of {list(LOOPS)}")
         self.loops = loops
@@ -54,6 +64,7 @@ class CascadeCore:
         self.balance, self.velocity, self.position, self.odom = balance, velocity, position, odometry
         self.dt = balance.dt
         self.pitch_to_accel = float(pitch_to_accel_mps2)
+        self.lever = float(momentum_lever_m)
         self._od = None
 
     @classmethod
@@ -74,8 +85,11 @@ class CascadeCore:
         if isinstance(acc, bool) or not isinstance(acc, (int, float)) or not 0 < acc < 100:
             raise ParamError(f"cascade.pitch_to_accel_mps2={acc!r}: expected a number in "
                              "(0, 100) m/s^2 per rad")
+        lever = params["momentum_lever_m"]
+        if isinstance(lever, bool) or not isinstance(lever, (int, float)) or not 0 <= lever < 2:
+            raise ParamError(f"cascade.momentum_lever_m={lever!r}: expected a number in [0, 2) m")
         return cls(bal, vel, pos, Odometry.from_params(params["odometry"], batch),
-                   params["loops"], float(gate), float(acc))
+                   params["loops"], float(gate), float(acc), float(lever))
 
     def reset(self, batch="keep") -> None:
         for c in (self.balance, self.velocity, self.position, self.odom):
@@ -112,7 +126,8 @@ class CascadeCore:
             if self.gate > 0.0:
                 lti = self.balance.lti
                 hold = (lti.u != lti.u_sat) | (abs(self.velocity.psi_ref - od.pitch) > self.gate)
-            psi_ref = self.velocity.step(v_ref, od.v, hold)
+            w = od.v + self.lever * od.pitch_rate if self.lever else od.v
+            psi_ref = self.velocity.step(v_ref, w, hold)
         v_psi = self.balance.step(psi_ref, od.pitch)
         p_ref = self.position.p_ref if self.loops == "position" else 0.0 * od.s
         return CascadeOutput(v_psi, psi_ref, v_ref, p_ref, od.s, od.v)

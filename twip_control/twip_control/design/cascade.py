@@ -5,11 +5,13 @@ Linear analysis (saturations inactive) of the structure the control cores run
 design.discrete,
 
     v_ref = C_p (p_ref - p)                       C_p = kp_p                         (Eq. 19)
-    v_f[k] = v_f[k-1] + alpha (v - v_f[k-1])      speed low-pass, alpha = T/(tc + T)
+    w = v + lambda dpsi                           the speed the velocity loop regulates
+    v_f[k] = v_f[k-1] + alpha (w - v_f[k-1])      speed low-pass, alpha = T/(tc + T)
     psi_ref = kp_v e_v + I,  I[k+1] = I[k] + T ki_v e_v,  e_v = v_ref - v_f          (Eq. 15)
     V_psi = C_psi (psi_ref - psi)                 the delivered DiscreteLTI          (Sec. 3)
 
-(the velocity PI integrates forward, as cores/velocity.py does). The plant is the pitch mode of
+(the velocity PI integrates forward, as cores/velocity.py does; lambda is the cascade core's
+``momentum_lever_m``, 0 = the wheel speed). The plant is the pitch mode of
 the linearized model, x' = A x + B V_psi, with outputs [psi, v, p] (rad, m/s, m), passed in by
 the caller (twip_bringup.cmd_design builds it from twip_sim), batched over plants.
 """
@@ -35,12 +37,24 @@ def _alpha(dt: float, speed_filter_tc_s: float) -> float:
     return dt / (speed_filter_tc_s + dt)
 
 
+def _measured_speed(A, C, lever: float):
+    """C with its speed row replaced by w = v + lever dpsi. psi is a state of the pitch mode, so
+    dpsi = psi' is the psi row of C times A (the model has no feed-through)."""
+    if not 0.0 <= lever < 2.0:
+        raise ValueError(f"momentum_lever_m={lever!r}: must be in [0, 2) m")
+    if lever == 0.0:
+        return C
+    C = np.array(C, dtype=float, copy=True)
+    C[:, 1, :] += lever * (C[:, 0:1, :] @ A)[:, 0, :]
+    return C
+
+
 def _assemble(A, B, C, K, kp_v, ki_v, kp_p, level, tau, alpha, broken=None):
     """State matrix (P, N, N), input (P, N, 1) and output rows (P, 1, N) of the cascade up to
     ``level``, state z = [x_d; x_K; I; f] (f the speed filter's state, the velocity core's v_f).
 
-    broken: None (closed loop), "velocity" (the loop opened at e_v = w, output the filtered
-    speed) or "position" (opened at the position error, output p).
+    broken: None (closed loop), "velocity" (the loop opened at e_v = the injected input, output
+    the filtered speed) or "position" (opened at the position error, output p).
     """
     dt = K.dt
     Ad, Bd, Cd, _ = _discrete_plant(A, B, C, dt, tau)
@@ -87,7 +101,7 @@ def _assemble(A, B, C, K, kp_v, ki_v, kp_p, level, tau, alpha, broken=None):
 
 
 def closed_loop_matrices(A, B, C, K, kp_v, ki_v, kp_p, level: str, tau: float,
-                         speed_filter_tc_s: float = 0.0):
+                         speed_filter_tc_s: float = 0.0, momentum_lever_m: float = 0.0):
     """Closed-loop state matrices (P, N, N) of the cascade up to ``level``.
 
     A (P, n, n), B (P, n, 1), C (P, 3, n) rows [psi, v, p]; K the discrete balance controller.
@@ -98,14 +112,15 @@ def closed_loop_matrices(A, B, C, K, kp_v, ki_v, kp_p, level: str, tau: float,
     if level not in LEVELS:
         raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
     alpha = _alpha(K.dt, speed_filter_tc_s)
-    M, _, _ = _assemble(A, B, C, K, kp_v, ki_v, kp_p, level, tau, alpha)
+    M, _, _ = _assemble(A, B, _measured_speed(A, C, momentum_lever_m), K, kp_v, ki_v, kp_p,
+                        level, tau, alpha)
     if level == "balance":                                # drop the inert outer-loop states
         return M[:, :-2, :-2]
     return M
 
 
 def outer_loop_response(A, B, C, K, kp_v, ki_v, kp_p, level: str, tau: float, w,
-                        speed_filter_tc_s: float = 0.0):
+                        speed_filter_tc_s: float = 0.0, momentum_lever_m: float = 0.0):
     """Open-loop frequency response (P, F) of the outer loop ``level`` broken at its error.
 
     velocity: L_v = (v_f / e_v) with the balance loop closed (C_v included, v_f the low-passed
@@ -115,7 +130,8 @@ def outer_loop_response(A, B, C, K, kp_v, ki_v, kp_p, level: str, tau: float, w,
     if level not in ("velocity", "position"):
         raise ValueError(f"outer loop must be 'velocity' or 'position', got {level!r}")
     alpha = _alpha(K.dt, speed_filter_tc_s)
-    M, Bw, Cw = _assemble(A, B, C, K, kp_v, ki_v, kp_p, level, tau, alpha, broken=level)
+    M, Bw, Cw = _assemble(A, B, _measured_speed(A, C, momentum_lever_m), K, kp_v, ki_v, kp_p,
+                          level, tau, alpha, broken=level)
     P, N, _ = M.shape
     z = np.exp(1j * np.asarray(w) * K.dt)
     Z = z[None, :, None, None] * np.eye(N)[None, None] - M[:, None]
@@ -124,7 +140,7 @@ def outer_loop_response(A, B, C, K, kp_v, ki_v, kp_p, level: str, tau: float, w,
 
 
 def cascade_check(models: dict, K, kp_v, ki_v, kp_p, taus, w=None, margins: bool = True,
-                  speed_filter_tc_s: float = 0.0) -> dict:
+                  speed_filter_tc_s: float = 0.0, momentum_lever_m: float = 0.0) -> dict:
     """Stability of each cascade level on every plant and delay, and outer-loop margins.
 
     models: {level: (A, B, C)} (the position level needs the model with p; the others the model
@@ -139,7 +155,8 @@ def cascade_check(models: dict, K, kp_v, ki_v, kp_p, taus, w=None, margins: bool
     for level in LEVELS:
         A, B, C = models[level]
         rho = np.stack([spectral_radius_batch(
-            closed_loop_matrices(A, B, C, K, kp_v, ki_v, kp_p, level, t, speed_filter_tc_s))
+            closed_loop_matrices(A, B, C, K, kp_v, ki_v, kp_p, level, t, speed_filter_tc_s,
+                                 momentum_lever_m))
             for t in taus])
         res = {"all_stable": bool(np.all(rho < 1.0)),
                "unstable_count": int(np.sum(np.any(rho >= 1.0, axis=0))),
@@ -148,7 +165,7 @@ def cascade_check(models: dict, K, kp_v, ki_v, kp_p, taus, w=None, margins: bool
             gm, pm, wc = [], [], []
             for t in taus:
                 L = outer_loop_response(A, B, C, K, kp_v, ki_v, kp_p, level, t, w,
-                                        speed_filter_tc_s)
+                                        speed_filter_tc_s, momentum_lever_m)
                 m = loop_margins(L, w)
                 gm.append(m["gain_margin_up"]); pm.append(m["phase_margin_deg"])
                 wc.append(m["crossover_max_rad_s"])

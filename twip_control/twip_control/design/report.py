@@ -150,13 +150,15 @@ def _printed_controllers() -> dict:
 
 
 def build_report(plants: dict, cfg=None, progress: bool = True,
-                 speed_filter_tc_s: float = 0.0) -> dict:
+                 speed_filter_tc_s: float = 0.0, momentum_lever_m: float = 0.0) -> dict:
     """All numbers of the design report.
 
     plants: {"params_name", "pitch_nominal": (num, den), "yaw_nominal": (num, den),
              "pitch_grid": (num (P, k), den (P, n)), "yaw_grid": (...), "grid": {f_bw, l, M}}
     speed_filter_tc_s: the velocity core's speed low-pass that runs with the delivered outer
-    loops (config/control.yaml cascade.velocity); the paper's loops are checked without it.
+    loops (config/control.yaml cascade.velocity); momentum_lever_m: the speed the velocity loop
+    regulates, w = v + lambda dpsi (cascade.momentum_lever_m). The paper's loops are checked
+    without either (the wheel speed, unfiltered, as Fig. 6a).
     """
     t_start = time.perf_counter()
     c = load_design_config(cfg)
@@ -228,26 +230,27 @@ def build_report(plants: dict, cfg=None, progress: bool = True,
                         "phi": _loop_report(dphi, ynum, yden, delays, progress, grid)}
     po = c["paper_outer_loops"]
     sets = {"cascade": (c["velocity"]["kp"], c["velocity"]["ki"], c["position"]["kp"],
-                        speed_filter_tc_s),
+                        speed_filter_tc_s, momentum_lever_m),
             "cascade_paper": (po["velocity"]["kp"], po["velocity"]["ki"], po["position"]["kp"],
-                              0.0)}
+                              0.0, 0.0)}
     if "pitch_modes" in plants:
-        for key, (kv, ki, kpp, tc) in sets.items():
+        for key, (kv, ki, kpp, tc, lev) in sets.items():
             t0 = time.perf_counter()
             args = (dpsi.K_disc, kv, ki, kpp, delays)
             rep[key] = {
                 "nominal": cascade_check(plants["pitch_modes_nominal"], *args, margins=True,
-                                         speed_filter_tc_s=tc),
+                                         speed_filter_tc_s=tc, momentum_lever_m=lev),
                 "grid": cascade_check(plants["pitch_modes"], *args, margins=False,
-                                      speed_filter_tc_s=tc),
+                                      speed_filter_tc_s=tc, momentum_lever_m=lev),
             }
             rep[key]["grid"]["plants"] = P
             rep[key]["grid_to_period"] = cascade_check(
                 plants["pitch_modes"], dpsi.K_disc, kv, ki, kpp, period_delays(c["rate_hz"]),
-                margins=False, speed_filter_tc_s=tc)
+                margins=False, speed_filter_tc_s=tc, momentum_lever_m=lev)
             ok = all(v["all_stable"] for v in rep[key]["grid"].values() if isinstance(v, dict))
             _say(progress, f"  {key} (balance + velocity + position loops, C_v {kv:g} + {ki:g}/s, "
-                           f"C_p {kpp:g}, speed filter {tc:g} s) on {P} plants "
+                           f"C_p {kpp:g}, speed filter {tc:g} s, speed v + {lev:g} m dpsi) on "
+                           f"{P} plants "
                            f"({time.perf_counter() - t0:.1f} s): all stable {ok}; with delays "
                            f"up to one period: all stable "
                            f"{all(v['all_stable'] for v in rep[key]['grid_to_period'].values())}")
@@ -256,7 +259,8 @@ def build_report(plants: dict, cfg=None, progress: bool = True,
                             "paper_kp": po["velocity"]["kp"], "paper_ki": po["velocity"]["ki"]},
                     "C_p": {"kp": c["position"]["kp"], "paper": "0.09, Eq. (19)",
                             "paper_kp": po["position"]["kp"]},
-                    "speed_filter_tc_s": float(speed_filter_tc_s)}
+                    "speed_filter_tc_s": float(speed_filter_tc_s),
+                    "momentum_lever_m": float(momentum_lever_m)}
     rep["wall_s"] = time.perf_counter() - t_start
     return rep
 
@@ -364,17 +368,20 @@ def table_rows(rep: dict) -> list:
                              f"{x['worst_phase_margin_deg']:.0f} deg" for x in by[::2]),
                          "up to one control period: every delay a realtime run applies"))
     o = rep["outer"]
-    for key, label, (kv, ki, kpp, tc) in (
+    for key, label, (kv, ki, kpp, tc, lev) in (
             ("cascade_paper", "paper gains",
-             (o["C_v"].get("paper_kp"), o["C_v"].get("paper_ki"), o["C_p"].get("paper_kp"), 0.0)),
+             (o["C_v"].get("paper_kp"), o["C_v"].get("paper_ki"), o["C_p"].get("paper_kp"), 0.0,
+              0.0)),
             ("cascade", "delivered",
-             (o["C_v"]["kp"], o["C_v"]["ki"], o["C_p"]["kp"], o.get("speed_filter_tc_s", 0.0)))):
+             (o["C_v"]["kp"], o["C_v"]["ki"], o["C_p"]["kp"], o.get("speed_filter_tc_s", 0.0),
+              o.get("momentum_lever_m", 0.0)))):
         cas = rep.get(key)
         if kv is None:
             continue
         for lvl, paper, gains in (("velocity", "0.0335 (s + 1)/s, Eq. (15)",
                                    f"kp {kv:g}, ki {ki:g} 1/s" + (f", speed low-pass {tc:g} s"
-                                                                  if tc else "")),
+                                                                  if tc else "")
+                                   + (f", on v + {lev:g} m dpsi" if lev else "")),
                                   ("position", "0.09, Eq. (19)", f"kp {kpp:g}")):
             if cas is None:
                 rows.append((f"{lvl} loop ({label})", paper, gains, "config/design.yaml"))
