@@ -27,6 +27,11 @@ def test_report_keys_and_values(rep):
     o = rep["outer"]
     assert (o["C_v"]["paper_kp"], o["C_v"]["paper_ki"], o["C_p"]["paper_kp"]) == (0.0335, 0.0335, 0.09)
     assert o["speed_filter_tc_s"] > 0 and o["C_p"]["kp"] != o["C_p"]["paper_kp"]
+    # the delivered set is checked on the speed its velocity loop regulates (config/control.yaml)
+    from twip_control.cores.config import load_control_config
+    assert o["momentum_lever_m"] == load_control_config()["cascade"]["momentum_lever_m"] > 0
+    assert rep["cascade"]["nominal"]["velocity"]["worst_gain_margin_db"] > \
+        rep["cascade_paper"]["nominal"]["velocity"]["worst_gain_margin_db"] + 10
     for key in ("cascade", "cascade_paper"):
         for lvl in ("balance", "velocity", "position"):
             assert rep[key]["grid"][lvl]["all_stable"] is True, (key, lvl)
