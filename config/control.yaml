@@ -24,8 +24,8 @@ cascade:
   ros__parameters:
     loops: position                # position (Fig. 8, 11) | velocity (Fig. 6a) | balance (Fig. 4a)
     outer_gate_deg: 0.0            # hold psi_ref while V_psi saturates or |psi_ref - psi| > gate (0 = off)
-    pitch_to_accel_mps2: 5.03      # stale encoders: v' = this x (psi - balance point) carries the
-                                   # speed on (linear pitch model, paper params; docs/safety.md)
+    pitch_to_accel_mps2: 5.03      # stale encoders: w' = this x (psi - balance point) carries the
+                                   # momentum speed on (kappa, paper params; docs/safety.md)
     momentum_lever_m: 0.4956       # lambda: the velocity loop regulates w = v + lambda dpsi, the speed
                                    # of the angular momentum about the wheel contact (paper params;
                                    # docs/model.md "The momentum speed"; 0 = the wheel speed v)

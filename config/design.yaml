@@ -39,7 +39,9 @@
       # The paper's Eq. (15)/(19) gains were tuned for the paper's balance loop; over ours the
       # Eq. (15) velocity loop has a damping ratio of about 0.2 (speed overshoot ~80 %, stops
       # take metres). These meet the walk-assist/go-to behaviour and settle all 1331 plants,
-      # together with the 0.2 s speed low-pass (config/control.yaml cascade.velocity).
+      # together with config/control.yaml's 0.2 s speed low-pass and 0.15 s tracking time
+      # (cascade.velocity) and the momentum speed the velocity loop regulates
+      # (cascade.momentum_lever_m).
       velocity:
         kp: 0.16                   # C_v = 0.16 + 0.1/s (delivered)
         ki: 0.1

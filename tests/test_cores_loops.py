@@ -173,3 +173,22 @@ def test_velocity_loop_regulates_the_momentum_speed():
         with pytest.raises(ParamError, match="cascade.momentum_lever_m"):
             CC.build_cascade(CC.load_control_config(
                 overrides={"cascade": {"momentum_lever_m": bad}}))
+
+
+def test_stale_encoder_bridge_carries_the_momentum_speed():
+    # without wheel angles the cascade integrates w' = kappa (psi - trim) and feeds the velocity
+    # loop that w: v = w - lambda dpsi, so a pitch rate alone does not change the carried w
+    cfg = CC.load_control_config()
+    lam, kap = cfg["cascade"]["momentum_lever_m"], cfg["cascade"]["pitch_to_accel_mps2"]
+    cas = CC.build_cascade(cfg)
+    od = cas.odometry(0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
+    cas.step(0.0)
+    w0 = od.v + lam * od.pitch_rate
+    trim = cas.velocity.integ
+    psi, dpsi = math.radians(2.0), -0.5
+    od1 = cas.odometry_without_wheels(psi, dpsi, 0.0, 0.0)
+    w1 = od1.v + lam * od1.pitch_rate
+    assert w1 == pytest.approx(w0 + cas.dt * kap * (psi - trim), abs=1e-12)
+    assert od1.v == pytest.approx(w1 - lam * dpsi, abs=1e-12)
+    assert abs(od1.v - (od.v + cas.dt * kap * (psi - trim))) > 0.1  # not the old v bridge
+    cas.step(0.0)

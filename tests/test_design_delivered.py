@@ -142,7 +142,8 @@ def test_cascade_delivered_outer_loops_with_speed_filter():
     assert all(v["all_stable"] for v in r.values()), r
     r = cascade_check(nominal, K, *args, margins=True, **kw)
     assert all(v["all_stable"] for v in r.values()), r
-    assert r["velocity"]["worst_phase_margin_deg"] > 40 and r["velocity"]["worst_gain_margin_db"] > 4
+    # on w the velocity loop's gain margin is +25.5 dB (on v it was +5.3 dB, docs/design.md)
+    assert r["velocity"]["worst_phase_margin_deg"] > 40 and r["velocity"]["worst_gain_margin_db"] > 15
     assert r["position"]["worst_gain_margin_db"] > 10
     A, B, C = nominal["position"]
 

@@ -126,29 +126,34 @@ def test_linearization_decouples_eq22(paper):
 
 def test_momentum_speed_cancels_the_motors(paper):
     """w = v + lambda dpsi: on the nonlinear model the wheel torques (motor current, back-EMF,
-    friction) cancel in r (M1) + (M2), so upright w' = 0 whatever the motors do, and leaning
-    at rest w' = kappa sin psi; the config's cascade values are the paper set's lambda and kappa
-    to the digits written."""
+    friction) cancel in r (M1) + (M2). At rest, with random motor currents, v' + lambda(psi)
+    psi'' = M g l sin psi / (m11 r + m12(psi)) exactly, lambda(psi) = (m12(psi) r + m22) /
+    (m11 r + m12(psi)); upright that is w' = 0 also while moving (the centripetal terms carry
+    sin psi). The config's cascade values are the paper set's lambda(0) and kappa."""
     from twip_control.cores.config import load_control_config
     lam, kap = model.momentum_speed_coeffs(paper)
     mdl = model.Model(paper)
+    r = 1.0 / mdl.inv_r
     rng = np.random.default_rng(3)
     il, ir = model.STATE_NAMES.index("i_l"), model.STATE_NAMES.index("i_r")
-    for psi in (0.0, 0.03):
+    for psi in (0.0, 0.03, -0.15):
+        m12 = mdl.Ml * math.cos(psi) - mdl.m12c
+        den = mdl.m11 * r + m12
+        lam_psi, rhs = (m12 * r + mdl.m22) / den, mdl.Mgl * math.sin(psi) / den
         for _ in range(4):
             x = model.upright_state()
             x[PSI], x[il], x[ir] = psi, rng.uniform(-3, 3), rng.uniform(-3, 3)
-            if psi == 0.0:                      # moving: the centripetal terms carry sin psi
+            if psi == 0.0:
                 x[V], x[DPSI] = rng.uniform(-1, 1), rng.uniform(-2, 2)
             x0 = x.copy()
             x0[il] = x0[ir] = 0.0
-            u = rng.uniform(-5, 5, 2)
-            d, d0 = mdl.deriv(x, v_left=u[0], v_right=u[1]), mdl.deriv(x0, 0.0, 0.0)
+            d, d0 = mdl.deriv(x, 0.0, 0.0), mdl.deriv(x0, 0.0, 0.0)
             assert abs(d[V] - d0[V]) > 1e-2      # the motor currents do move the wheels
             for dd in (d, d0):
-                # exact upright; leaning, m12 carries cos psi while lambda is psi = 0's
-                assert dd[V] + lam * dd[DPSI] == pytest.approx(kap * math.sin(psi),
-                                                               rel=5e-3, abs=1e-9)
+                assert dd[V] + lam_psi * dd[DPSI] == pytest.approx(rhs, abs=1e-9)
+    den0 = mdl.m11 * r + mdl.Ml - mdl.m12c
+    assert lam == pytest.approx(((mdl.Ml - mdl.m12c) * r + mdl.m22) / den0, rel=1e-12)
+    assert kap == pytest.approx(mdl.Mgl / den0, rel=1e-12)
     A, _ = model.jacobians(paper)
     assert -A[V, il] / A[DPSI, il] == pytest.approx(lam, rel=1e-9)
     cas = load_control_config()["cascade"]

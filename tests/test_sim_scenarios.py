@@ -1,7 +1,8 @@
 """Each scenario's behaviour (issue 4), offline, paper parameters, noise on, balance point 1 deg.
 
 Two outer-loop tunings are checked: the delivered default (config/design.yaml design.velocity /
-design.position, the 0.2 s speed low-pass of config/control.yaml) and the paper's printed
+design.position; config/control.yaml's 0.2 s speed low-pass, 0.15 s tracking time and the
+momentum speed) and the paper's printed
 C_v = 0.0335 (s + 1)/s, C_p = 0.09 (Eq. 15, 19: design.paper_outer_loops,
 offline.paper_outer_loop_sets()). Where a tuning misses a stated behaviour the test is a strict
 xfail that says why, so it turns red the day the behaviour is reached and the marker must go.
@@ -18,6 +19,10 @@ from twip_sim import offline
 DELIVERED = (None, None, None)
 PAPER = offline.parse_sets(offline.paper_outer_loop_sets())
 NOMINAL = offline.parse_sets(offline.NOMINAL_OUTER_LOOPS)
+# the delivered gains on the wheel speed v, with the old tracking time (the integral time) and
+# with the delivered 0.15 s
+ON_V = offline.parse_sets(("cascade.momentum_lever_m=0.0", "cascade.velocity.tracking_time_s=0.0"))
+ON_V_TT = offline.parse_sets(("cascade.momentum_lever_m=0.0",))
 _cache = {}
 
 XF_VELOCITY_LOOP = ("Eq. (15) C_v gives the velocity loop a damping ratio of about 0.2 on this "
@@ -82,14 +87,12 @@ def test_position_hold_delivered_position_overshoot_within_table2():
 
 
 def test_momentum_speed_keeps_the_outer_loops_out_of_the_catch():
-    """On the wheel speed (the loop delivered before, with the integral time as tracking time)
-    the velocity loop sees the catch's 1 m/s roll-back and leans psi_ref to its 3 deg limit
-    (overshoot > 5 deg); on the momentum speed (the default) the overshoot is under 2 deg, below
-    the balance loop's own bump, and the robot rolls back less."""
-    wheel = offline.parse_sets(("cascade.momentum_lever_m=0.0",
-                                "cascade.velocity.tracking_time_s=0.0"))
-    m0, m1 = (sim("position_hold", t).metrics for t in (wheel, DELIVERED))
-    assert m0["psi"]["overshoot_deg"] > 5.0
+    """On the wheel speed (the loop delivered before, with either tracking time) the velocity
+    loop sees the catch's 1.5 m/s roll-back and leans psi_ref to its 3 deg limit (overshoot
+    > 5 deg); on the momentum speed (the default) the overshoot is under 2 deg, below the
+    balance loop's own bump, and the robot rolls back less."""
+    m0, m0tt, m1 = (sim("position_hold", t).metrics for t in (ON_V, ON_V_TT, DELIVERED))
+    assert m0["psi"]["overshoot_deg"] > 5.0 and m0tt["psi"]["overshoot_deg"] > 5.0
     assert m1["psi"]["overshoot_deg"] < 2.0
     assert m1["position_max_excursion_mm"] < m0["position_max_excursion_mm"] - 5.0
     bal = sim("balance", DELIVERED).metrics["psi"]["overshoot_deg"]

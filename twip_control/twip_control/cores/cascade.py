@@ -50,8 +50,8 @@ class CascadeCore:
         per unit of (m11 r + m12): the motor torque drops out of it, and w' = kappa (psi -
         balance point) (docs/model.md, "The momentum speed"). So w carries the motion of the whole
         robot and not the wheels' fast corrections under the body: during a catch from -9.5
-        deg v swings by more than 1 m/s while w moves by a tenth of that, and the velocity loop
-        no longer leans the robot 3 deg forward against a roll-back the balance loop needs.
+        deg |v| reaches 1.5 m/s while |w| stays below 0.07 m/s, and the velocity loop no longer
+        leans the robot 3 deg forward against a roll-back the balance loop needs.
         In steady motion (dpsi = 0) w = v."""
         if loops not in LOOPS:
             raise ParamError(f"cascade.loops={loops!r}: expected one of {list(LOOPS)}")
@@ -103,10 +103,11 @@ class CascadeCore:
 
     def odometry_without_wheels(self, psi, dpsi, phi, dphi) -> OdomState:
         """Phase 1 of a sample whose wheel angles never came: the speed carried on by the pitch
-        (``pitch_to_accel_mps2``, the velocity loop's integrator as the balance point), so the
-        loops can bring the robot to a controlled stop while the encoders are stale."""
+        (``pitch_to_accel_mps2`` = kappa of w' = kappa (psi - b), the velocity loop's integrator
+        as the balance point b, w the momentum speed of ``momentum_lever_m``), so the loops can
+        bring the robot to a controlled stop while the encoders are stale."""
         self._od = self.odom.step_without_wheels(psi, dpsi, phi, dphi, self.pitch_to_accel,
-                                                 self.velocity.integ, self.dt)
+                                                 self.velocity.integ, self.dt, self.lever)
         return self._od
 
     def step(self, v_ff=0.0, e_p=0.0) -> CascadeOutput:

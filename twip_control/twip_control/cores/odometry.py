@@ -74,16 +74,19 @@ class Odometry:
         return st
 
     def step_without_wheels(self, psi, dpsi, phi, dphi, accel_per_rad, psi_trim,
-                            dt) -> OdomState:
+                            dt, lever_m=0.0) -> OdomState:
         """A sample whose wheel angles never came (stale encoders): the speed is carried on by
-        the pitch instead, v' = accel_per_rad (psi - psi_trim) (the linear model's pitch-to-
-        acceleration gain; psi_trim the balance-point estimate), the path by v. Only a bridge
-        for the controlled stop: the error grows with time. Absolute encoders put s right
-        again once they are back."""
+        the pitch instead. The momentum speed w = v + lever_m dpsi obeys w' = accel_per_rad
+        (psi - psi_trim) whatever the motors do (kappa of the linear model, psi_trim the
+        balance-point estimate; docs/model.md "The momentum speed"), so w is integrated and
+        v = w - lever_m dpsi (lever_m = 0: v itself, which holds only while dpsi is small);
+        the path follows v. Only a bridge for the controlled stop: the error grows with time.
+        Absolute encoders put s right again once they are back."""
         prev = self.state
         if prev is None:
             raise ValueError("odometry: no wheel sample yet to carry on from")
-        v = prev.v + dt * accel_per_rad * (psi - psi_trim)
+        w = prev.v + lever_m * prev.pitch_rate + dt * accel_per_rad * (psi - psi_trim)
+        v = w - lever_m * dpsi
         ds = 0.5 * (prev.v + v) * dt
         yaw = prev.yaw + wrap_pi(phi - self._yaw_raw)
         self._yaw_raw = phi

@@ -1,14 +1,18 @@
-"""Velocity loop (Section 4.1, Fig. 6a): psi_ref = sat(C_v (V_ref - v)), |psi_ref| <= 3 deg.
+"""Velocity loop (Section 4.1, Fig. 6a): psi_ref = sat(C_v (V_ref - w)), |psi_ref| <= 3 deg.
+
+w is the speed the cascade feeds in: the momentum speed v + lambda dpsi by default, the wheel
+speed v with ``cascade.momentum_lever_m`` = 0 as in Fig. 6a (cores/cascade.py, docs/model.md).
 
 C_v = K_p + K_i / s (Eq. 15's form; gains from config/design.yaml ``design.velocity``: the
 delivered 0.16 + 0.1/s, or the paper's 0.0335 (s + 1)/s from ``design.paper_outer_loops``).
 The integrator estimates the balancing point in real time (Fig. 6c). Discretized with a forward
 Euler integrator at the control period; anti-windup by back-calculation (Astrom & Rundqwist
 1989): the integrator is driven by K_i e + (psi_ref_sat - psi_ref) / T_t, so it stops winding
-when the angle limit is active (tracking time T_t, default the integral time K_p / K_i).
-The measured speed may pass a first-order low-pass (``speed_filter_tc_s``, 0 = off): the wheel
+when the angle limit is active (tracking time T_t = ``tracking_time_s``, 0.15 s in
+config/control.yaml; 0 selects the integral time K_p / K_i).
+The measured speed may pass a first-order low-pass (``speed_filter_tc_s``, 0 = off). The wheel
 speed carries the balance loop's fast corrections, which a proportional term would feed back
-into psi_ref.
+into psi_ref; on the momentum speed they cancel, but lambda dpsi carries the IMU sample's age.
 """
 from __future__ import annotations
 

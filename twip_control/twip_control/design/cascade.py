@@ -31,7 +31,7 @@ def _discrete_plant(A, B, C, dt, tau):
 
 
 def _alpha(dt: float, speed_filter_tc_s: float) -> float:
-    """Coefficient of the velocity core's speed low-pass v_f += alpha (v - v_f) (1 = off)."""
+    """Coefficient of the velocity core's speed low-pass v_f += alpha (w - v_f) (1 = off)."""
     if not speed_filter_tc_s >= 0:
         raise ValueError(f"speed_filter_tc_s={speed_filter_tc_s!r}: must be >= 0")
     return dt / (speed_filter_tc_s + dt)
