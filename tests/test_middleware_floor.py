@@ -54,10 +54,12 @@ def _endpoints_while(run, names):
 
 
 def test_the_skeleton_has_the_real_graphs_endpoints_per_node(tmp_path):
+    # runs long enough for the probe to see every node's endpoints on a loaded 2-core machine: a
+    # full make test once missed the steering node's within a 10 s (about 2 s wall) real run
     names = set(F.ROLES)
     real = _endpoints_while(lambda: L.run_graph("walk_assist", "lockstep", run_dir=tmp_path,
-                                                duration_s=10.0, log=lambda line: None), names)
-    skeleton = _endpoints_while(lambda: F.run("lockstep", 600), names)
+                                                duration_s=30.0, log=lambda line: None), names)
+    skeleton = _endpoints_while(lambda: F.run("lockstep", 1800), names)
     assert set(real) == names and set(skeleton) == names
     for name in sorted(names):
         extra, missing = skeleton[name] - real[name], real[name] - skeleton[name]
