@@ -24,8 +24,8 @@ def check_keys(params: Mapping[str, Any], required, optional=(), where: str = ""
 
 
 def number(params: Mapping[str, Any], key: str, where: str, lo: float | None = None,
-           hi: float | None = None, lo_open: bool = False) -> float:
-    """params[key] as a finite float within [lo, hi] (or (lo, hi] with lo_open)."""
+           hi: float | None = None, lo_open: bool = False, hi_open: bool = False) -> float:
+    """params[key] as a finite float within [lo, hi] (lo_open / hi_open exclude the bound)."""
     v = params[key]
     name = f"{where}.{key}" if where else key
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
@@ -35,8 +35,8 @@ def number(params: Mapping[str, Any], key: str, where: str, lo: float | None = N
         raise ParamError(f"{name}={v!r}: not finite")
     if lo is not None and (x < lo or (lo_open and x == lo)):
         raise ParamError(f"{name}={v!r}: must be {'>' if lo_open else '>='} {lo}")
-    if hi is not None and x > hi:
-        raise ParamError(f"{name}={v!r}: must be <= {hi}")
+    if hi is not None and (x > hi or (hi_open and x == hi)):
+        raise ParamError(f"{name}={v!r}: must be {'<' if hi_open else '<='} {hi}")
     return x
 
 

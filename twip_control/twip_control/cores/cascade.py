@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, NamedTuple
 
-from ._util import ParamError, check_keys
+from ._util import ParamError, check_keys, number
 from .balance import BalanceLoop
 from .odometry import Odometry, OdomState
 from .position import PositionLoop
@@ -78,18 +78,12 @@ class CascadeCore:
         kp, ki = velocity_pi(design_cfg)
         vel = VelocityLoop.from_params(params["velocity"], kp, ki, bal.dt, batch)
         pos = PositionLoop.from_params(params["position"], position_p(design_cfg), bal.dt, batch)
-        gate = params["outer_gate_deg"]
-        if isinstance(gate, bool) or not isinstance(gate, (int, float)) or not 0 <= gate < 90:
-            raise ParamError(f"cascade.outer_gate_deg={gate!r}: expected a number in [0, 90)")
-        acc = params["pitch_to_accel_mps2"]
-        if isinstance(acc, bool) or not isinstance(acc, (int, float)) or not 0 < acc < 100:
-            raise ParamError(f"cascade.pitch_to_accel_mps2={acc!r}: expected a number in "
-                             "(0, 100) m/s^2 per rad")
-        lever = params["momentum_lever_m"]
-        if isinstance(lever, bool) or not isinstance(lever, (int, float)) or not 0 <= lever < 2:
-            raise ParamError(f"cascade.momentum_lever_m={lever!r}: expected a number in [0, 2) m")
+        where = "cascade"
+        gate = number(params, "outer_gate_deg", where, 0, 90, hi_open=True)
+        acc = number(params, "pitch_to_accel_mps2", where, 0, 100, lo_open=True, hi_open=True)
+        lever = number(params, "momentum_lever_m", where, 0, 2, hi_open=True)
         return cls(bal, vel, pos, Odometry.from_params(params["odometry"], batch),
-                   params["loops"], float(gate), float(acc), float(lever))
+                   params["loops"], gate, acc, lever)
 
     def reset(self, batch="keep") -> None:
         for c in (self.balance, self.velocity, self.position, self.odom):
