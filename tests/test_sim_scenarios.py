@@ -21,7 +21,7 @@ PAPER = offline.parse_sets(offline.paper_outer_loop_sets())
 NOMINAL = offline.parse_sets(offline.NOMINAL_OUTER_LOOPS)
 # the delivered gains on the wheel speed v, with the old tracking time (the integral time) and
 # with the delivered 0.15 s
-ON_V = offline.parse_sets(("cascade.momentum_lever_m=0.0", "cascade.velocity.tracking_time_s=0.0"))
+ON_V = offline.parse_sets(offline.WHEEL_SPEED_LOOP)
 ON_V_TT = offline.parse_sets(("cascade.momentum_lever_m=0.0",))
 _cache = {}
 

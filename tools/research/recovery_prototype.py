@@ -410,18 +410,14 @@ def momentum_on_truth(seed=0, times=(0.1, 0.2, 0.3, 0.5, 1.0)):
     return out
 
 
-# The cascade the recovery hands over to, as every figure in docs/simulation.md was measured:
-# the delivered outer loops on the wheel speed with the integral time as tracking time (the
-# delivered design until the momentum speed, 2026-12-13).
-HANDOVER_SETS = ("cascade.momentum_lever_m=0.0", "cascade.velocity.tracking_time_s=0.0")
-
-
 def run(seed=0, bp=1.0, noise=None, sim=None, plant=None, **kw):
     """One position_hold run with the recovery; returns (metrics, offline.Result, recovery).
     ``plant``: overrides of the plant's parameters (the recovery keeps the nominal model's)."""
     from twip_control.cores.cascade import CascadeOutput
     from twip_sim import offline
-    _, control, _ = offline.parse_sets(HANDOVER_SETS)
+    # the cascade the recovery hands over to, as every figure in docs/simulation.md was measured:
+    # the delivered outer loops on the wheel speed (the delivered design until 2026-12-13)
+    _, control, _ = offline.parse_sets(offline.WHEEL_SPEED_LOOP)
     sc, st, bpv = offline.build("position_hold", "paper", seed, bp, noise, sim_overrides=sim,
                                 plant_overrides=plant, control_overrides=control)
     A, B, coeffs = _model()

@@ -43,9 +43,12 @@ RECORD = ("t", "v_left", "v_right", "v_psi", "v_phi", "psi_ref", "v_ref", "p_ref
 # paper_outer_loop_sets(). NOMINAL is tuned on the nominal plant only, on the wheel speed with
 # the integral time as tracking time (better Table 2 position errors, but 415 of the 1331 plants
 # then do not settle within 15 s).
+# The velocity loop as delivered until 2026-12-13: on the wheel speed v (not the momentum speed),
+# with the integral time as anti-windup tracking time. The comparison sets below build on it.
+WHEEL_SPEED_LOOP = ("cascade.momentum_lever_m=0.0", "cascade.velocity.tracking_time_s=0.0")
 NOMINAL_OUTER_LOOPS = ("design.velocity.kp=0.2", "design.velocity.ki=0.15",
                        "design.position.kp=1.0", "cascade.velocity.speed_filter_tc_s=0.2",
-                       "cascade.momentum_lever_m=0.0", "cascade.velocity.tracking_time_s=0.0")
+                       *WHEEL_SPEED_LOOP)
 
 
 def paper_outer_loop_sets() -> tuple:
@@ -58,8 +61,7 @@ def paper_outer_loop_sets() -> tuple:
     return (f"design.velocity.kp={po['velocity']['kp']!r}",
             f"design.velocity.ki={po['velocity']['ki']!r}",
             f"design.position.kp={po['position']['kp']!r}",
-            "cascade.velocity.speed_filter_tc_s=0.0", "cascade.momentum_lever_m=0.0",
-            "cascade.velocity.tracking_time_s=0.0")
+            "cascade.velocity.speed_filter_tc_s=0.0", *WHEEL_SPEED_LOOP)
 
 
 def parse_sets(items) -> tuple:
