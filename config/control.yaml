@@ -43,10 +43,18 @@ cascade:
       initial_psi_ref_deg: 0.0     # integrator start (the balance point is unknown: 0)
       speed_filter_tc_s: 0.2       # low-pass on the measured speed (0 = off, the paper's loop;
                                    # 0.2 s with the delivered outer loops, config/design.yaml)
+      restore_balance_point_after_walk: true  # when a walk command ends, the integrator returns
+                                   # to its value from before the walk: the lean it learnt against
+                                   # the walker's push ends with the push (cores/velocity.py)
     position:
       speed_limit_mps: 0.3         # |V_ref| <= 0.3 m/s, Section 4.2
       walk_speed_limit_mps: 0.5    # walk mode (v_ff != 0) limit; deviation documented in position.py
       max_walk_error_m: 0.1        # hold point may lead/trail the robot by this much while walking
+      stop_decel_mps2: 0.35        # after a walk the hold point moves ahead to where the robot
+                                   # stops at this deceleration (0 = off; cores/position.py): about
+                                   # kappa x 4 deg, the 3 deg lean limit behind a 1 deg balance
+                                   # point; chosen on the measured stop/roll-back trade
+                                   # (docs/simulation.md "Letting go")
     odometry:
       wheel_radius_m: 0.1524       # r, Table 1
       track_width_m: 0.569         # W, Table 1

@@ -103,6 +103,73 @@ def test_position_loop_hold_feedforward_and_walk_clamp():
     assert w.p_ref == pytest.approx(0.1) and vr == 0.4 + 0.09 * 0.1
 
 
+def test_position_loop_moves_the_hold_point_to_where_the_robot_can_stop():
+    # cores/position.py: after a walk the hold point moves ahead to p + v |v| / (2 a) while the
+    # robot still moves in the walk's direction, never back
+    def run(a, steps):
+        pl = PositionLoop(0.5, 0.025, 0.3, 0.5, 0.1, stop_decel_mps2=a)
+        pl.step(0.0)
+        refs = []
+        for p, v_ff, v in steps:
+            pl.step(p, v_ff=v_ff, v=v)
+            refs.append(pl.p_ref)
+        return refs
+    walk = [(0.01 * (k + 1), 0.4, 0.4) for k in range(40)]  # robot follows exactly
+    after = [(0.45, 0.0, 0.3),   # command ends, robot 5 cm on at 0.3 m/s
+             (0.50, 0.0, 0.1),   # predicted stop behind the hold point: it stays
+             (0.52, 0.0, -0.01),  # moving back: the stop is over
+             (0.90, 0.0, 0.5)]   # later motion does not move the hold point
+    refs = run(0.35, walk + after)
+    assert refs[39] == pytest.approx(0.40)
+    assert refs[40] == pytest.approx(0.45 + 0.09 / 0.7)
+    assert refs[41] == refs[42] == refs[43] == refs[40]
+    assert run(0.0, walk + after)[40:] == [pytest.approx(0.40)] * 4  # 0 = off
+    # backwards walk: the mirror image
+    back = run(0.35, [(-p, -vf, -v) for p, vf, v in walk + after])
+    assert back[40] == pytest.approx(-(0.45 + 0.09 / 0.7))
+    # the batch form gives each plant what the scalar form gives it
+    seqs = [walk + after, [(-p, -vf, -v) for p, vf, v in walk + after],
+            [(0.01 * k, 0.0, 0.2) for k in range(44)]]
+    pb = PositionLoop(0.5, 0.025, 0.3, 0.5, 0.1, batch=3, stop_decel_mps2=0.35)
+    pb.step(np.zeros(3))
+    for k in range(44):
+        p, v_ff, v = (np.array([s[k][j] for s in seqs]) for j in range(3))
+        pb.step(p, v_ff=v_ff, v=v)
+        assert pb.p_ref == pytest.approx([run(0.35, s[:k + 1])[-1] for s in seqs])
+
+
+def test_velocity_loop_restores_the_balance_point_when_a_walk_ends():
+    # cores/velocity.py: the lean learnt against the walker's push ends with the walk
+    for restore in (True, False):
+        v = VelocityLoop(0.16, 0.1, 0.025, math.radians(3.0), 0.15,
+                         restore_balance_point_after_walk=restore)
+        v.integ = 0.017  # learnt at rest
+        v.walk_edge(False)
+        for _ in range(200):
+            v.walk_edge(True)
+            v.step(0.4, 0.3)
+        learnt = v.integ
+        assert abs(learnt - 0.017) > 0.01
+        v.walk_edge(False)
+        assert v.integ == (0.017 if restore else learnt)
+    vb = VelocityLoop(0.16, 0.1, 0.025, math.radians(3.0), 0.15, batch=2,
+                      restore_balance_point_after_walk=True)
+    vb.integ = np.array([0.01, 0.02])
+    vb.walk_edge(np.array([False, False]))
+    vb.walk_edge(np.array([True, False]))  # only plant 0 walks
+    vb.integ = np.array([-0.03, -0.04])
+    vb.walk_edge(np.array([False, False]))
+    assert vb.integ.tolist() == [0.01, -0.04]
+
+
+def test_stop_and_restore_parameters_are_checked_by_name():
+    for section, key, bad in (("position", "stop_decel_mps2", -0.1),
+                              ("velocity", "restore_balance_point_after_walk", "yes")):
+        with pytest.raises(ParamError, match=f"{section}.{key}"):
+            CC.build_cascade(CC.load_control_config(
+                overrides={"cascade": {section: {key: bad}}}))
+
+
 def test_steering_unwraps_and_integrates_the_rate():
     cfg = CC.load_control_config()
     st = CC.build_steering(cfg)

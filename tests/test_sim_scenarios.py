@@ -152,9 +152,23 @@ def test_walk_assist_fig14_delivered():
     assert m["turn_drift_m"] < 0.3  # on the spot (F = 0 below the 2 N threshold)
     assert m["stop_distance_m"] <= 0.5  # let go: stops within 0.5 m
     assert m["hold_drift_m"] < 0.1 and m["hold_speed_mps"] < 0.1  # then holds position
+    # and does not roll back towards the walker (0.37 m without the stop logic, test below)
+    assert m["release_rollback_m"] < 0.15
     w = (r.rec["t"] > 11) & (r.rec["t"] < 16)
     assert np.all(r.rec["force"][w] == 0.0)  # Eq. (32): F_r < 2 N
     assert abs(math.degrees(r.rec["phi"][-1]) + 90.0) < 10.0  # a 90 deg right turn
+
+
+WITHOUT_STOP_LOGIC = offline.parse_sets(("cascade.position.stop_decel_mps2=0",
+                                          "cascade.velocity.restore_balance_point_after_walk=false"))
+
+
+def test_walk_assist_release_rolls_back_without_the_stop_logic():
+    # the hold point left behind by the command and the lean learnt against the walker's push
+    # (cores/position.py, cores/velocity.py): without them the robot stops sooner, then rolls
+    # back towards the walker
+    m = sim("walk_assist", WITHOUT_STOP_LOGIC).metrics
+    assert m["stop_distance_m"] <= 0.5 and m["release_rollback_m"] > 0.3
 
 
 def test_walk_assist_paper_gains_turn_on_the_spot():

@@ -110,8 +110,9 @@ class CascadeCore:
         if od is None:
             raise ParamError("cascade: step() before odometry() of this sample")
         self._od = None
+        w = od.v + self.lever * od.pitch_rate if self.lever else od.v
         if self.loops == "position":
-            v_ref = self.position.step(od.s, v_ff, e_p)
+            v_ref = self.position.step(od.s, v_ff, e_p, w)
         else:
             v_ref = v_ff + 0.0 * od.s
         if self.loops == "balance":
@@ -121,7 +122,7 @@ class CascadeCore:
             if self.gate > 0.0:
                 lti = self.balance.lti
                 hold = (lti.u != lti.u_sat) | (abs(self.velocity.psi_ref - od.pitch) > self.gate)
-            w = od.v + self.lever * od.pitch_rate if self.lever else od.v
+            self.velocity.walk_edge(v_ff != 0.0)
             psi_ref = self.velocity.step(v_ref, w, hold)
         v_psi = self.balance.step(psi_ref, od.pitch)
         p_ref = self.position.p_ref if self.loops == "position" else 0.0 * od.s

@@ -13,23 +13,34 @@ Walk mode: while v_ff != 0 the speed limit is ``walk_speed_limit_mps`` (default 
 documented deviation: the paper's 0.3 m/s limit would cap its own 0.4 m/s walking speed), and the
 hold point may lead or trail the robot by at most ``max_walk_error_m`` (anti-windup of p_ref when
 the robot cannot follow). With v_ff == 0 (holding, or the user let go) the paper's limit applies.
+
+Stopping after a walk (not in the paper): when the command returns to 0 the robot is still moving,
+and it can brake only as hard as the lean limit lets it (w' = kappa (psi - b), docs/model.md:
+5.03 m/s^2 per rad x (3 - 0.5) deg = 0.22 m/s^2). A hold point left where the command stopped
+would lie behind the robot once it has coasted past it, and pull it back towards the walker.
+So until the robot no longer moves in the walk's direction, the hold point moves ahead to the
+predicted stopping point p + v |v| / (2 ``stop_decel_mps2``) whenever that lies further along
+(0 = off: the hold point stays where the command left it).
 """
 from __future__ import annotations
 
 from typing import Any, Mapping
 
+import numpy as np
+
 from ._util import check_keys, is_batch, number, sat, where
 
-KEYS = ("speed_limit_mps", "walk_speed_limit_mps", "max_walk_error_m")
+KEYS = ("speed_limit_mps", "walk_speed_limit_mps", "max_walk_error_m", "stop_decel_mps2")
 
 
 class PositionLoop:
     def __init__(self, kp: float, dt: float, speed_limit_mps: float = 0.3,
                  walk_speed_limit_mps: float = 0.5, max_walk_error_m: float = 0.1,
-                 batch: int | None = None):
+                 batch: int | None = None, stop_decel_mps2: float = 0.0):
         self.kp, self.dt = float(kp), float(dt)
         self.v_lim, self.v_walk = float(speed_limit_mps), float(walk_speed_limit_mps)
         self.e_max = float(max_walk_error_m)
+        self.stop_decel = float(stop_decel_mps2)
         self.batch = batch
         self.reset()
 
@@ -40,32 +51,51 @@ class PositionLoop:
         check_keys(params, KEYS, where=w)
         return cls(kp, dt, number(params, "speed_limit_mps", w, 0, lo_open=True),
                    number(params, "walk_speed_limit_mps", w, 0, lo_open=True),
-                   number(params, "max_walk_error_m", w, 0, lo_open=True), batch)
+                   number(params, "max_walk_error_m", w, 0, lo_open=True), batch,
+                   number(params, "stop_decel_mps2", w, 0, 100))
 
     def reset(self, batch="keep") -> None:
         if batch != "keep":
             self.batch = batch
         self.p_ref = None  # the first sample's position becomes the hold point
+        self.stop_dir = 0.0  # +-1 while stopping after a walk in that direction, else 0
 
-    def step(self, p, v_ff=0.0, e_p=0.0):
-        """p (m, odometry path length), v_ff (m/s), e_p (m) -> V_ref (m/s)."""
+    def step(self, p, v_ff=0.0, e_p=0.0, v=0.0):
+        """p (m, odometry path length), v_ff (m/s), e_p (m), v (m/s, the robot's speed, for
+        the stop after a walk) -> V_ref (m/s)."""
         if self.p_ref is None:
             self.p_ref = p * 1.0 if is_batch(p) else float(p)
-        if not (is_batch(p) or is_batch(v_ff)):  # one plant: plain floats (same arithmetic)
+        a2 = 2.0 * self.stop_decel
+        if not (is_batch(p) or is_batch(v_ff) or is_batch(v)):  # one plant: plain floats
             p_ref = self.p_ref + v_ff * self.dt
             lim = self.v_lim
             if v_ff != 0.0:
                 lim = self.v_walk
                 lo, hi = p - self.e_max, p + self.e_max
                 p_ref = lo if p_ref < lo else (hi if p_ref > hi else p_ref)
+                self.stop_dir = (1.0 if v_ff > 0.0 else -1.0) if a2 > 0.0 else 0.0
+            elif self.stop_dir != 0.0:
+                d = self.stop_dir
+                if d * v > 0.0:
+                    stop = p + v * abs(v) / a2
+                    if d * (stop - p_ref) > 0.0:
+                        p_ref = stop
+                else:
+                    self.stop_dir = 0.0
             self.p_ref = p_ref
             u = v_ff + self.kp * (p_ref - p + e_p)
             return -lim if u < -lim else (lim if u > lim else u)
-        walking = v_ff != 0.0
+        walking = np.asarray(v_ff) != 0.0
         p_ref = self.p_ref + v_ff * self.dt
         lo, hi = p - self.e_max, p + self.e_max
         clamped = where(p_ref < lo, lo, where(p_ref > hi, hi, p_ref))
         p_ref = where(walking, clamped, p_ref)
+        if a2 > 0.0:
+            d = np.where(walking, np.sign(v_ff), self.stop_dir)
+            d = np.where(walking | (d * v > 0.0), d, 0.0)
+            stop = p + v * np.abs(v) / a2
+            p_ref = np.where(~walking & (d * (stop - p_ref) > 0.0), stop, p_ref)
+            self.stop_dir = d
         self.p_ref = p_ref
         lim = where(walking, self.v_walk, self.v_lim)
         return sat(v_ff + self.kp * (p_ref - p + e_p), lim)

@@ -13,26 +13,36 @@ config/control.yaml; 0 selects the integral time K_p / K_i).
 The measured speed may pass a first-order low-pass (``speed_filter_tc_s``, 0 = off). The wheel
 speed carries the balance loop's fast corrections, which a proportional term would feed back
 into psi_ref; on the momentum speed they cancel, but lambda dpsi carries the IMU sample's age.
+
+The lean learnt while walking (not in the paper): during a walk the integrator learns the balance
+point plus the lean that balances the walker's push on the handrail. When the walker lets go the
+push is gone at once, but the integrator would take seconds to unlearn it (a 1.6 deg error at
+K_i = 0.1 rad/(m/s s) is ~0.28 m of integrated speed error), and the robot rolls back towards the
+walker while it does. With ``restore_balance_point_after_walk`` the integrator returns, when the
+walk command ends, to the value it had when the walk began (``walk_edge``).
 """
 from __future__ import annotations
 
 import math
 from typing import Any, Mapping
 
-from ._util import as_state, check_keys, number, sat, where
+from ._util import ParamError, as_state, check_keys, is_batch, number, sat, where
 
-KEYS = ("psi_ref_limit_deg", "tracking_time_s", "initial_psi_ref_deg", "speed_filter_tc_s")
+KEYS = ("psi_ref_limit_deg", "tracking_time_s", "initial_psi_ref_deg", "speed_filter_tc_s",
+        "restore_balance_point_after_walk")
 
 
 class VelocityLoop:
     def __init__(self, kp: float, ki: float, dt: float, psi_ref_limit_rad: float,
                  tracking_time_s: float, initial_psi_ref_rad: float = 0.0,
-                 batch: int | None = None, speed_filter_tc_s: float = 0.0):
+                 batch: int | None = None, speed_filter_tc_s: float = 0.0,
+                 restore_balance_point_after_walk: bool = False):
         self.kp, self.ki, self.dt = float(kp), float(ki), float(dt)
         self.limit = float(psi_ref_limit_rad)
         self.tt = float(tracking_time_s)
         self.i0 = float(initial_psi_ref_rad)
         self.alpha = self.dt / (speed_filter_tc_s + self.dt)  # 1 = no filter
+        self.restore_after_walk = bool(restore_balance_point_after_walk)
         self.batch = batch
         self.reset()
 
@@ -46,9 +56,13 @@ class VelocityLoop:
         tt = number(params, "tracking_time_s", w, 0)
         if tt == 0:
             tt = kp / ki if ki > 0 else 1.0
+        restore = params["restore_balance_point_after_walk"]
+        if not isinstance(restore, bool):
+            raise ParamError(f"{w}.restore_balance_point_after_walk={restore!r}: expected true or "
+                             "false")
         return cls(kp, ki, dt, lim, tt, math.radians(number(params, "initial_psi_ref_deg", w,
                                                             -90, 90)), batch,
-                   number(params, "speed_filter_tc_s", w, 0))
+                   number(params, "speed_filter_tc_s", w, 0), restore)
 
     def reset(self, batch="keep") -> None:
         if batch != "keep":
@@ -56,6 +70,21 @@ class VelocityLoop:
         self.integ = as_state(self.i0, self.batch)
         self.psi_ref = self.integ
         self.v_f = None
+        self.walking = False   # bool or (N,) mask: the last sample's walk command was non-zero
+        self.rest_integ = self.integ  # the integrator when the current walk began
+
+    def walk_edge(self, walking) -> None:
+        """Called every sample with whether the motion command is non-zero (bool or (N,) mask):
+        remembers the integrator as a walk begins and, with restore_balance_point_after_walk,
+        puts it back as the walk ends (the walker's push ends with it)."""
+        begin = walking & ~self.walking if is_batch(walking) or is_batch(self.walking) \
+            else (walking and not self.walking)
+        end = self.walking & ~walking if is_batch(walking) or is_batch(self.walking) \
+            else (self.walking and not walking)
+        self.rest_integ = where(begin, self.integ, self.rest_integ)
+        if self.restore_after_walk:
+            self.integ = where(end, self.rest_integ, self.integ)
+        self.walking = walking
 
     def step(self, v_ref, v, hold=False):
         """V_ref, v (m/s) -> psi_ref (rad), |psi_ref| <= limit. ``hold`` (bool or (N,) mask):
