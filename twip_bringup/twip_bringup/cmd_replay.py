@@ -20,6 +20,10 @@ import time
 MATCH_SETTLE_S = 0.25  # after our side matched, before the first message (see run())
 #: history kept per reliable topic for a subscriber that matches us late (see _late_match_depth)
 LATE_MATCH_DEPTH_MAX = 1000
+#: how long replay waits, after the last message, for its reliable subscribers to acknowledge
+#: everything before it exits (its writer, and with it what a late-matching reader still needs,
+#: goes away with the process)
+ACK_WAIT_S = 10.0
 
 
 def message_time(msg) -> int:
@@ -186,10 +190,12 @@ def run(args) -> int:
             if delay > 0:
                 time.sleep(delay)
             pubs[bm.topic].publish(bm.data)
-        unacked = [n for n, p in pubs.items()
-                   if not p.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))]
-        if unacked:  # a reliable subscriber had not confirmed everything within 2 s
-            print(f"twip replay: warning: not every message was acknowledged within 2 s on "
+        ack_by = time.monotonic() + ACK_WAIT_S
+        unacked = [n for n, p in pubs.items() if not p.wait_for_all_acked(
+            rclpy.duration.Duration(seconds=max(0.0, ack_by - time.monotonic())))]
+        if unacked:  # a reliable subscriber had not confirmed everything in time
+            print(f"twip replay: warning: not every message was acknowledged within "
+                  f"{ACK_WAIT_S:g} s on "
                   f"{', '.join(sorted(unacked))}", file=sys.stderr)
     except KeyboardInterrupt:
         return 130
