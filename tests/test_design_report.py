@@ -38,6 +38,13 @@ def test_report_keys_and_values(rep):
     assert rep["cascade"]["nominal"]["velocity"]["worst_phase_margin_deg"] > \
         rep["cascade_paper"]["nominal"]["velocity"]["worst_phase_margin_deg"]
     assert rep["wall_s"] > 0
+    # every loop proven stable for any delay sequence in [0, varying_delay_max_s]
+    from twip_control.design.config import load_design_config
+    vmax = load_design_config()["varying_delay_max_s"]
+    for key in ("psi", "phi", "cascade"):
+        v = rep["varying_delay"][key]
+        assert v["delay_range_s"] == [0.0, vmax] and v["plants"] == g["plants"], key
+        assert v["all_certified"] is True and v["worst_bound"] < 1.0, (key, v)
     json.dumps(_jsonable(rep))  # serializable
 
 

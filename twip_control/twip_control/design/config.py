@@ -17,6 +17,7 @@ from twip_msgs_py.config_check import check_keys
 SCHEMA: dict = {
     "rate_hz": "float+",
     "delay_budget_s": "float0",
+    "varying_delay_max_s": "float+",
     "suboptimality": "float>=1",
     "discretization": ("tustin", "tustin_prewarp"),
     "include_sampling_delay": "bool",

@@ -17,8 +17,10 @@ from .delivered import LoopDesign, balance_design, steering_design
 from .discrete import c2d_tustin, discrete_loop_stable, freq_grid, loop_margins
 from .lti import closed_loop, freqresp, series, to_tf
 from .ncf import b_margin, ncfsyn
-from .cascade import cascade_check
-from .sweep import discrete_sweep, gap_sweep, shape_coeffs
+from .cascade import cascade_check, closed_loop_matrices
+from .discrete import closed_loop_matrix_batch, zoh_delay_batch
+from .sweep import discrete_sweep, gap_sweep, shape_coeffs, ss_batch
+from .varying_delay import varying_delay_check
 
 
 def _say(progress, msg):
@@ -104,6 +106,14 @@ def _loop_report(d: LoopDesign, grid_num, grid_den, delays, progress, grid=None)
         # worst over the plants at each delay on its own: how the margins shrink with delay
         "by_delay": discrete_sweep(grid_num, grid_den, d, period_delays(d.rate_hz))["by_delay"],
     }
+
+
+def _varying(res: dict, grid: dict) -> dict:
+    """A varying_delay_check result for the report: the per-plant bounds summarized."""
+    i = res["worst_plant_index"]
+    out = {k: v for k, v in res.items() if k != "bound"}
+    out["worst_plant"] = {k: float(np.asarray(v)[i]) for k, v in (grid or {}).items()}
+    return out
 
 
 def _rows_of(g):
@@ -254,6 +264,29 @@ def build_report(plants: dict, cfg=None, progress: bool = True,
                            f"({time.perf_counter() - t0:.1f} s): all stable {ok}; with delays "
                            f"up to one period: all stable "
                            f"{all(v['all_stable'] for v in rep[key]['grid_to_period'].values())}")
+    vmax = c["varying_delay_max_s"]
+    if vmax > dpsi.K_disc.dt:
+        raise ValueError(f"config key design.varying_delay_max_s={vmax!r}: longer than one "
+                         f"control period ({dpsi.K_disc.dt:g} s)")
+    _say(progress, f"design: every delay sequence in [0, {vmax * 1e3:g}] ms (small gain), "
+                   f"{P} plants")
+    t0 = time.perf_counter()
+    kv, ki, kpp, tc, lev = sets["cascade"]
+    loops = {"psi": (dpsi.K_disc, gnum, gden), "phi": (dphi.K_disc, ynum, yden)}
+    rep["varying_delay"] = {}
+    for key, (K, num, den) in loops.items():
+        A, B, C, D = ss_batch(num, den)
+        rep["varying_delay"][key] = _varying(varying_delay_check(
+            lambda t, A=A, B=B, C=C, D=D, K=K: closed_loop_matrix_batch(
+                *zoh_delay_batch(A, B, C, D, K.dt, t), K), A.shape[1], 0.0, vmax, K.dt), grid)
+    if "pitch_modes" in plants:
+        A, B, C = plants["pitch_modes"]["position"]
+        rep["varying_delay"]["cascade"] = _varying(varying_delay_check(
+            lambda t: closed_loop_matrices(A, B, C, dpsi.K_disc, kv, ki, kpp, "position", t, tc,
+                                           lev), A.shape[1], 0.0, vmax, dpsi.K_disc.dt), grid)
+    _say(progress, "  " + ", ".join(
+        f"{k}: {v['certified']}/{v['plants']} certified, worst {v['worst_bound']:.3f}"
+        for k, v in rep["varying_delay"].items()) + f" ({time.perf_counter() - t0:.1f} s)")
     rep["outer"] = {"C_v": {"kp": c["velocity"]["kp"], "ki": c["velocity"]["ki"],
                             "paper": "0.0335 (s + 1)/s, Eq. (15)",
                             "paper_kp": po["velocity"]["kp"], "paper_ki": po["velocity"]["ki"]},
@@ -400,6 +433,17 @@ def table_rows(rep: dict) -> list:
                             "; delay up to one period: " + (
                                 "stable" if cas["grid_to_period"][lvl]["all_stable"] else
                                 f"{cas['grid_to_period'][lvl]['unstable_count']} unstable"))))
+    for key, label in (("psi", "balance loop"), ("phi", "steering loop"),
+                       ("cascade", "delivered cascade")):
+        v = rep.get("varying_delay", {}).get(key)
+        if v is None:
+            continue
+        lo, hi = v["delay_range_s"]
+        rows.append((f"our {label}, delay varying in {lo * 1e3:g}..{hi * 1e3:g} ms", "-",
+                     ("stable for every delay sequence" if v["all_certified"] else
+                      f"certified on {v['certified']} of {v['plants']} plants")
+                     + f" (small gain {v['worst_bound']:.3f} < 1 worst)",
+                     f"all {v['plants']} plants, any delay from sample to sample (docs/design.md)"))
     rows.append(("report wall time", "-", f"{rep['wall_s']:.1f} s", "budget 60 s"))
     return rows
 
