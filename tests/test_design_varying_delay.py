@@ -111,6 +111,14 @@ def test_the_delivered_loops_are_certified_over_the_configured_range():
     assert varying_delay_check(Mt, n, 0.0, T, T)["worst_bound"] > res["worst_bound"]
 
 
+def test_an_unstable_middle_loop_is_never_certified():
+    # the small-gain theorem needs M(tau0) stable: x' = u with k = 2.5 is unstable at every delay
+    M = _state_feedback(np.zeros((1, 1)), np.ones((1, 1)), [2.5], 1.0)
+    assert _rho(M(0.05)[0]) > 1.0
+    res = varying_delay_check(M, 1, 0.0, 0.1, 1.0)
+    assert res["certified"] == 0 and res["worst_bound"] == float("inf")
+
+
 def test_bad_ranges_are_named():
     Mt, n, T = _nominal_cascade()
     with pytest.raises(ValueError, match="delay range"):

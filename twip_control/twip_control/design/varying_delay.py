@@ -16,7 +16,8 @@ closed loop of it is z[k+1] = M(tau_k) z[k] with
 
 M0 = M(tau0) the loop at the middle of the range: a nominal loop with a rank-one time-varying
 perturbation. As a feedback w = a(tau_k) q, q = b^T z. The small-gain theorem holds for any
-time-varying operator, so the loop is exponentially stable for every delay sequence in [lo, hi] if
+time-varying operator, so with M0 stable (checked; else the bound is inf) the loop is
+exponentially stable for every delay sequence in [lo, hi] if
 
     sup_w || b^T (e^{jwT} I - M0)^{-1} S ||  x  max_tau || S^{-1} a(tau) ||  <  1
 
@@ -117,7 +118,7 @@ def small_gain_bound(M0, a, b, dt: float, w=None, directions: int = 4):
                 th = cand[np.arange(P), np.argmin(_bound(Q, C2, cand), axis=1)][:, None]
     d = np.exp(th[:, 0])
     # final: a dense grid, refined around each plant's peak
-    wf = np.concatenate([np.logspace(-4, np.log10(wn), 800)[:-1], [wn]])
+    wf = np.concatenate([[0.0], np.logspace(-4, np.log10(wn), 800)[:-1], [wn]])
     zf = np.exp(1j * wf * dt)
     mag = np.linalg.norm(res.times(zf, Ur * d[:, None, :]), axis=-1)   # (P, W)
     k = np.argmax(mag, axis=1)
@@ -130,7 +131,10 @@ def small_gain_bound(M0, a, b, dt: float, w=None, directions: int = 4):
     # max over the delay interval, not only its grid: the largest sample plus half a step times
     # the largest slope between samples (a(tau) is smooth: da/dtau = e^{A (T - tau)} B)
     gain_c = _curve_max(C / d[:, None, :])
-    return peak * gain_c + res.norm_bound(zf) * rest, at
+    bound = peak * gain_c + res.norm_bound(zf) * rest
+    # the small-gain theorem needs the nominal loop itself stable
+    bound = np.where(np.max(np.abs(res.lam), axis=-1) < 1.0, bound, np.inf)
+    return bound, at
 
 
 def _curve_max(Y):
