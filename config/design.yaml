@@ -6,7 +6,7 @@
     design:
       rate_hz: 40.0                # balance/steering loop rate; the paper ran Ts = 0.025 s (Section 2)
       delay_budget_s: 0.005        # worst computation delay (sample -> voltage) the loops must tolerate
-      varying_delay_max_s: 0.015   # twip design proves every loop stable for any delay sequence in
+      varying_delay_max_s: 0.015   # twip design certifies every loop (linear) for any delay sequence in
                                    # [0, this] (a delay that varies from sample to sample): the
                                    # graph's measured p99 here is 7-14.5 ms (docs/design.md)
       suboptimality: 1.1           # gamma = factor * gamma_min (MATLAB ncfsyn default 1.001 leaves a ~-3e4 rad/s pole)

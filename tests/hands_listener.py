@@ -1,6 +1,7 @@
 """Test subscriber process: print every hand force that arrives, one JSON line per message.
 
 Subscribes to the contract's hands_left / hands_right (or --topics KEY...) with the contract QoS
+(a deeper history, below)
 and prints {"key", "f", "stamp", "recv"} (force.x N, header stamp ns, receive wall time ns).
 Prints {"ready": true} once created, so tests can start the publisher side.
 """
@@ -31,7 +32,13 @@ def main() -> int:
 
     for k in a.topics:
         t = contract.topic(k)
-        node.create_subscription(t.msg_class(), t.name, cb(k), qos_profile(t))
+        q = qos_profile(t)
+        # keep every message until the callback takes it: with the contract's keep-last depth
+        # (10) a listener that lags (a loaded machine, or replay's burst to a late-matching
+        # reader) has messages overwritten in its own reader history although the writer
+        # delivered them; depth is not part of QoS matching
+        q.depth = max(q.depth, 5000)
+        node.create_subscription(t.msg_class(), t.name, cb(k), q)
     print(json.dumps({"ready": True}), flush=True)
     try:
         rclpy.spin(node)

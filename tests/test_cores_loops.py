@@ -127,15 +127,35 @@ def test_position_loop_moves_the_hold_point_to_where_the_robot_can_stop():
     # backwards walk: the mirror image
     back = run(0.35, [(-p, -vf, -v) for p, vf, v in walk + after])
     assert back[40] == pytest.approx(-(0.45 + 0.09 / 0.7))
-    # the batch form gives each plant what the scalar form gives it
+    # settling onto the hold point without reversing also ends the stop (below STOPPED_MPS):
+    # a later push in the walk's direction does not drag the hold point along
+    settle = [(0.45, 0.0, 0.3), (0.55, 0.0, 0.01), (0.60, 0.0, 0.2)]
+    r = run(0.35, walk + settle)
+    assert r[-1] == r[-2] == r[-3]
+    # follow_stop False (the supervisor's stop ramp) ends it at once
+    pl = PositionLoop(0.5, 0.025, 0.3, 0.5, 0.1, stop_decel_mps2=0.35)
+    pl.step(0.0)
+    for p_, vf, v_ in walk:
+        pl.step(p_, v_ff=vf, v=v_)
+    pl.step(0.45, v=0.3, follow_stop=False)
+    assert pl.p_ref == pytest.approx(0.40) and pl.stop_dir == 0.0
+    # the batch form gives each plant what the scalar form gives it (hold point, V_ref, state)
     seqs = [walk + after, [(-p, -vf, -v) for p, vf, v in walk + after],
-            [(0.01 * k, 0.0, 0.2) for k in range(44)]]
-    pb = PositionLoop(0.5, 0.025, 0.3, 0.5, 0.1, batch=3, stop_decel_mps2=0.35)
-    pb.step(np.zeros(3))
+            [(0.01 * k, 0.0, 0.2) for k in range(44)], walk + settle + [(0.6, 0.0, 0.0)]]
+
+    def scalar(seq):
+        pl = PositionLoop(0.5, 0.025, 0.3, 0.5, 0.1, stop_decel_mps2=0.35)
+        pl.step(0.0)
+        return [(pl.step(p_, v_ff=vf, v=v_), pl.p_ref, pl.stop_dir) for p_, vf, v_ in seq]
+    want = [scalar(q) for q in seqs]
+    pb = PositionLoop(0.5, 0.025, 0.3, 0.5, 0.1, batch=4, stop_decel_mps2=0.35)
+    pb.step(np.zeros(4))
     for k in range(44):
-        p, v_ff, v = (np.array([s[k][j] for s in seqs]) for j in range(3))
-        pb.step(p, v_ff=v_ff, v=v)
-        assert pb.p_ref == pytest.approx([run(0.35, s[:k + 1])[-1] for s in seqs])
+        p, v_ff, v = (np.array([q[k][j] for q in seqs]) for j in range(3))
+        u = pb.step(p, v_ff=v_ff, v=v)
+        assert u == pytest.approx([w[k][0] for w in want])
+        assert pb.p_ref == pytest.approx([w[k][1] for w in want])
+        assert pb.stop_dir.tolist() == [w[k][2] for w in want]
 
 
 def test_velocity_loop_restores_the_balance_point_when_a_walk_ends():
@@ -152,6 +172,15 @@ def test_velocity_loop_restores_the_balance_point_when_a_walk_ends():
         assert abs(learnt - 0.017) > 0.01
         v.walk_edge(False)
         assert v.integ == (0.017 if restore else learnt)
+    # the walk ended by the supervisor's stop ramp (the walker may still push): kept
+    v = VelocityLoop(0.16, 0.1, 0.025, math.radians(3.0), 0.15,
+                     restore_balance_point_after_walk=True)
+    v.integ = 0.017
+    v.walk_edge(False)
+    v.walk_edge(True)
+    v.integ = -0.02
+    v.walk_edge(False, restore=False)
+    assert v.integ == -0.02
     vb = VelocityLoop(0.16, 0.1, 0.025, math.radians(3.0), 0.15, batch=2,
                       restore_balance_point_after_walk=True)
     vb.integ = np.array([0.01, 0.02])

@@ -41,8 +41,31 @@ def test_a_delay_switching_between_stable_values_can_destabilize_and_is_refused(
     assert _rho(M(T)[0] @ M(0.0)[0]) ** 0.5 > 1.05
     res = varying_delay_check(M, 2, 0.0, T, T)
     assert not res["all_certified"] and res["worst_bound"] > 1.0
-    # over a narrower range the same loop is certified
-    assert varying_delay_check(M, 2, 0.0, 0.3 * T, T)["all_certified"]
+    # over a narrower range the same loop is certified, and there neither periodic switching
+    # among 11 delays (length <= 3) nor random delays make it grow
+    res = varying_delay_check(M, 2, 0.0, 0.3 * T, T)
+    assert res["all_certified"], res["worst_bound"]
+    Ms = [M(t)[0] for t in np.linspace(0, 0.3 * T, 11)]
+    assert max(_rho(np.linalg.multi_dot(q) if len(q) > 1 else q[0]) ** (1 / len(q))
+               for L in (1, 2, 3) for q in itertools.product(Ms, repeat=L)) < 1.0
+    x = np.array([1.0, 0.0, 0.0])
+    for t in np.random.default_rng(3).uniform(0, 0.3 * T, 400):
+        x = M(t)[0] @ x
+    assert np.linalg.norm(x) < 1e-6
+
+
+def test_directions_left_out_of_the_scaling_still_count():
+    # with one scaled direction the rest of a(tau) enters with the unscaled gain: the bound can
+    # only grow, and it stays a valid (if weaker) certificate
+    from twip_control.design.varying_delay import small_gain_bound
+    T = 0.1
+    A, B = np.array([[0.0, 1.0], [15.25, -8.5]]), np.array([[0.0], [1.0]])
+    M = _state_feedback(A, B, [52.74, 12.21], T)
+    M0, a, b = rank_one_structure(M, 2, np.linspace(0, 0.3 * T, 41), 0.15 * T)
+    full = small_gain_bound(M0, a, b, T)[0][0]
+    one = small_gain_bound(M0, a, b, T, directions=1)[0][0]
+    assert np.linalg.matrix_rank(a[0], tol=1e-9 * np.abs(a).max()) >= 2  # a(tau) is not a line
+    assert one > full
 
 
 def test_certified_loops_stay_stable_under_any_switching_and_uncertified_ones_need_not():
@@ -75,8 +98,11 @@ def _nominal_cascade():
     K = balance_design(c).K_disc
     kv, ki = velocity_pi(c)
     A, B, C = sweep_plants("paper", c, "lumped")["pitch_modes_nominal"]["position"]
-    return (lambda t: closed_loop_matrices(A, B, C, K, kv, ki, position_p(c), "position", t, 0.2,
-                                           0.4956)), A.shape[1], K.dt
+    from twip_control.cores.config import load_control_config
+    cas = load_control_config()["cascade"]
+    tc, lev = cas["velocity"]["speed_filter_tc_s"], cas["momentum_lever_m"]
+    return (lambda t: closed_loop_matrices(A, B, C, K, kv, ki, position_p(c), "position", t, tc,
+                                           lev)), A.shape[1], K.dt
 
 
 def test_the_delivered_cascade_is_a_rank_one_perturbation_and_other_forms_are_refused():
@@ -117,6 +143,12 @@ def test_an_unstable_middle_loop_is_never_certified():
     assert _rho(M(0.05)[0]) > 1.0
     res = varying_delay_check(M, 1, 0.0, 0.1, 1.0)
     assert res["certified"] == 0 and res["worst_bound"] == float("inf")
+
+
+def test_a_varying_delay_range_longer_than_a_period_is_refused_by_name():
+    from twip_control.design.config import load_design_config
+    with pytest.raises(ValueError, match="design.varying_delay_max_s=0.03"):
+        load_design_config({"varying_delay_max_s": 0.03})
 
 
 def test_bad_ranges_are_named():

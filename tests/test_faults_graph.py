@@ -225,13 +225,11 @@ def test_estop_while_walking_with_hands_on_is_a_controlled_stop_while_balancing(
     assert stop and "e-stop" in stop[0][3] and at <= stop[0][0] <= at + 2 * DT, trans
     tt, v = rec["t"], rec["v"]
     assert float(np.interp(at, tt, v)) > 0.3  # walking when pressed
-    # once the ramp (0.4 m/s at 0.8 m/s^2: 0.5 s) has ended the hold point only moves ahead, to
-    # where the still-moving robot can stop (position stop_decel_mps2), never back, and it stays
-    # put once the robot has stopped, although the hands still push
+    # the hold point stops once the ramp (0.4 m/s at 0.8 m/s^2: 0.5 s) has ended, although
+    # the hands still push (the stop logic for letting go is off during the supervisor's ramp:
+    # walker_release False); the robot closes on it and stops
     p_ref = rec["p_ref"][tt >= at + 0.7]
-    assert np.all(np.diff(p_ref) >= 0.0), p_ref
-    late = rec["p_ref"][tt >= at + 2.5]
-    assert np.all(late == late[0]), late
+    assert np.all(p_ref == p_ref[0]), p_ref
     assert np.max(np.abs(v[tt >= at + 2.5])) < 0.25  # stopped (then the hold point's roll-back)
     assert np.max(np.abs(rec["p"][tt >= at] - np.interp(at, tt, rec["p"]))) < 1.0
     assert _balanced(rec)

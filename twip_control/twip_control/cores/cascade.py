@@ -104,15 +104,20 @@ class CascadeCore:
                                                  self.velocity.integ, self.dt, self.lever)
         return self._od
 
-    def step(self, v_ff=0.0, e_p=0.0) -> CascadeOutput:
-        """Phase 2 of sample k: motion command -> V_psi (uses the odometry of phase 1)."""
+    def step(self, v_ff=0.0, e_p=0.0, walker_release=True) -> CascadeOutput:
+        """Phase 2 of sample k: motion command -> V_psi (uses the odometry of phase 1).
+
+        walker_release: False while the command is the supervisor's stop ramp
+        (safety.walk_override): the walker may still push, so a walk that ends then neither
+        moves the hold point to where the robot can stop nor drops the lean learnt against the
+        push (cores/position.py, cores/velocity.py)."""
         od = self._od
         if od is None:
             raise ParamError("cascade: step() before odometry() of this sample")
         self._od = None
         w = od.v + self.lever * od.pitch_rate if self.lever else od.v
         if self.loops == "position":
-            v_ref = self.position.step(od.s, v_ff, e_p, w)
+            v_ref = self.position.step(od.s, v_ff, e_p, w, walker_release)
         else:
             v_ref = v_ff + 0.0 * od.s
         if self.loops == "balance":
@@ -122,7 +127,7 @@ class CascadeCore:
             if self.gate > 0.0:
                 lti = self.balance.lti
                 hold = (lti.u != lti.u_sat) | (abs(self.velocity.psi_ref - od.pitch) > self.gate)
-            self.velocity.walk_edge(v_ff != 0.0)
+            self.velocity.walk_edge(v_ff != 0.0, walker_release)
             psi_ref = self.velocity.step(v_ref, w, hold)
         v_psi = self.balance.step(psi_ref, od.pitch)
         p_ref = self.position.p_ref if self.loops == "position" else 0.0 * od.s

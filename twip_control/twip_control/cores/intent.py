@@ -15,7 +15,7 @@ not in the paper): |v_ff| grows by at most ``walk_accel_mps2`` and shrinks by at
 on the handrail never becomes a jump under the walker and letting go stops at a known rate. The
 position loop integrates v_ff into its hold point and the steering loop integrates yaw_rate_ff
 into its heading reference (position.py, steering.py): pushing walks, twisting turns on the spot
-(F = 0 below the threshold), letting go stops and holds the point reached.
+(F = 0 below the threshold), letting go stops and holds where the robot can stop.
 
 Go-to mode (after ``set_goal``): the GotoPlanner (goto.py) generates the same two commands from
 the goal and the odometry.

@@ -6,8 +6,8 @@ C_p (Eq. 19's form; config/design.yaml ``design.position.kp``: the delivered 0.5
 The motion command (``IntentSample``) moves the hold point: p_ref integrates the commanded speed
 v_ff, and v_ff is fed forward, so a walker's speed command is tracked without the large position
 lag a pure P loop would need (0.4 m/s through C_p = 0.09 would need 4.4 m of error), and when the
-command stops the robot holds the point it has reached. e_p is an extra position offset (m) added
-to the error (0 in walk-assist and go-to; kept for callers that command a position step).
+command stops the robot holds where it can stop (below). e_p is an extra position offset (m)
+added to the error (0 in walk-assist and go-to; kept for callers that command a position step).
 
 Walk mode: while v_ff != 0 the speed limit is ``walk_speed_limit_mps`` (default 0.5 m/s, a
 documented deviation: the paper's 0.3 m/s limit would cap its own 0.4 m/s walking speed), and the
@@ -15,12 +15,14 @@ hold point may lead or trail the robot by at most ``max_walk_error_m`` (anti-win
 the robot cannot follow). With v_ff == 0 (holding, or the user let go) the paper's limit applies.
 
 Stopping after a walk (not in the paper): when the command returns to 0 the robot is still moving,
-and it can brake only as hard as the lean limit lets it (w' = kappa (psi - b), docs/model.md:
-5.03 m/s^2 per rad x (3 - 0.5) deg = 0.22 m/s^2). A hold point left where the command stopped
-would lie behind the robot once it has coasted past it, and pull it back towards the walker.
-So until the robot no longer moves in the walk's direction, the hold point moves ahead to the
-predicted stopping point p + v |v| / (2 ``stop_decel_mps2``) whenever that lies further along
-(0 = off: the hold point stays where the command left it).
+and it can brake only as hard as the lean limit lets it: w' = kappa (psi - b) (docs/model.md),
+kappa = 5.03 m/s^2 per rad, with psi_ref >= -3 deg and a balance point b of 0-1 deg gives
+0.26-0.35 m/s^2. A hold point left where the command stopped would lie behind the robot once it
+has coasted past it, and pull it back towards the walker. So until the robot has stopped (its
+speed in the walk's direction at most ``STOPPED_MPS``), the hold point moves ahead to the
+predicted stopping point p + w |w| / (2 ``stop_decel_mps2``) whenever that lies further along,
+never back (0 = off: the hold point stays where the command left it). ``follow_stop`` False
+(the supervisor's stop ramp, while the walker may still push) ends it at once.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ import numpy as np
 from ._util import check_keys, is_batch, number, sat, where
 
 KEYS = ("speed_limit_mps", "walk_speed_limit_mps", "max_walk_error_m", "stop_decel_mps2")
+STOPPED_MPS = 0.02  # the stop after a walk is over below this speed in the walk's direction
 
 
 class PositionLoop:
@@ -60,14 +63,14 @@ class PositionLoop:
         self.p_ref = None  # the first sample's position becomes the hold point
         self.stop_dir = 0.0  # +-1 while stopping after a walk in that direction, else 0
 
-    def step(self, p, v_ff=0.0, e_p=0.0, v=0.0):
-        """p (m, odometry path length), v_ff (m/s), e_p (m), v (m/s, the robot's speed, for
-        the stop after a walk) -> V_ref (m/s)."""
+    def step(self, p, v_ff=0.0, e_p=0.0, v=0.0, follow_stop=True):
+        """p (m, odometry path length), v_ff (m/s), e_p (m), v (m/s: the speed the velocity loop
+        regulates, for the stop after a walk), follow_stop (bool or (N,) mask) -> V_ref (m/s)."""
         if self.p_ref is None:
             self.p_ref = p * 1.0 if is_batch(p) else float(p)
         a2 = 2.0 * self.stop_decel
-        if not (is_batch(p) or is_batch(v_ff) or is_batch(v)):  # one plant: plain floats
-            p_ref = self.p_ref + v_ff * self.dt
+        if not (is_batch(p) or is_batch(v_ff) or is_batch(v) or is_batch(follow_stop)):
+            p_ref = self.p_ref + v_ff * self.dt  # one plant: plain floats
             lim = self.v_lim
             if v_ff != 0.0:
                 lim = self.v_walk
@@ -76,7 +79,7 @@ class PositionLoop:
                 self.stop_dir = (1.0 if v_ff > 0.0 else -1.0) if a2 > 0.0 else 0.0
             elif self.stop_dir != 0.0:
                 d = self.stop_dir
-                if d * v > 0.0:
+                if follow_stop and d * v > STOPPED_MPS:
                     stop = p + v * abs(v) / a2
                     if d * (stop - p_ref) > 0.0:
                         p_ref = stop
@@ -92,9 +95,10 @@ class PositionLoop:
         p_ref = where(walking, clamped, p_ref)
         if a2 > 0.0:
             d = np.where(walking, np.sign(v_ff), self.stop_dir)
-            d = np.where(walking | (d * v > 0.0), d, 0.0)
+            going = np.logical_and(follow_stop, d * v > STOPPED_MPS)
+            d = np.where(np.logical_or(walking, going), d, 0.0)
             stop = p + v * np.abs(v) / a2
-            p_ref = np.where(~walking & (d * (stop - p_ref) > 0.0), stop, p_ref)
+            p_ref = np.where(np.logical_and(~walking, d * (stop - p_ref) > 0.0), stop, p_ref)
             self.stop_dir = d
         self.p_ref = p_ref
         lim = where(walking, self.v_walk, self.v_lim)

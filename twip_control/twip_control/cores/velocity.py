@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
+import numpy as np
+
 from ._util import ParamError, as_state, check_keys, is_batch, number, sat, where
 
 KEYS = ("psi_ref_limit_deg", "tracking_time_s", "initial_psi_ref_deg", "speed_filter_tc_s",
@@ -73,14 +75,17 @@ class VelocityLoop:
         self.walking = False   # bool or (N,) mask: the last sample's walk command was non-zero
         self.rest_integ = self.integ  # the integrator when the current walk began
 
-    def walk_edge(self, walking) -> None:
+    def walk_edge(self, walking, restore=True) -> None:
         """Called every sample with whether the motion command is non-zero (bool or (N,) mask):
         remembers the integrator as a walk begins and, with restore_balance_point_after_walk,
-        puts it back as the walk ends (the walker's push ends with it)."""
-        begin = walking & ~self.walking if is_batch(walking) or is_batch(self.walking) \
-            else (walking and not self.walking)
-        end = self.walking & ~walking if is_batch(walking) or is_batch(self.walking) \
-            else (self.walking and not walking)
+        puts it back as the walk ends (the walker's push ends with it). ``restore`` False (the
+        supervisor's stop ramp ended the walk, the walker may still push): keep what it learnt."""
+        if is_batch(walking) or is_batch(self.walking) or is_batch(restore):
+            begin = np.logical_and(walking, np.logical_not(self.walking))
+            end = np.logical_and(self.walking, np.logical_not(walking))
+            end = np.logical_and(end, restore)
+        else:
+            begin, end = walking and not self.walking, self.walking and not walking and restore
         self.rest_integ = where(begin, self.integ, self.rest_integ)
         if self.restore_after_walk:
             self.integ = where(end, self.rest_integ, self.integ)

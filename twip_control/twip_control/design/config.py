@@ -103,9 +103,19 @@ def load_design_config(cfg: Any = None) -> dict:
     """Checked design config. cfg: None (config/design.yaml), a path, or a mapping of
     overrides merged over config/design.yaml (e.g. ``{"rate_hz": 100.0}``)."""
     if cfg is None or isinstance(cfg, (str, pathlib.Path)):
-        return _check(read_design_tree(cfg), SCHEMA, "design")
+        return _cross_check(_check(read_design_tree(cfg), SCHEMA, "design"))
     if isinstance(cfg, Mapping):
         if "design" in cfg and isinstance(cfg["design"], Mapping) and set(cfg) == {"design"}:
             cfg = cfg["design"]
-        return _check(_merge(read_design_tree(None), cfg), SCHEMA, "design")
+        return _cross_check(_check(_merge(read_design_tree(None), cfg), SCHEMA, "design"))
     raise TypeError(f"design config must be None, a path or a mapping, got {type(cfg).__name__}")
+
+
+def _cross_check(c: dict) -> dict:
+    """Keys that bound each other: a varying delay of more than one period is a missed deadline
+    (both loops run at rate_hz)."""
+    period = 1.0 / c["rate_hz"]
+    if c["varying_delay_max_s"] > period:
+        raise ValueError(f"config key design.varying_delay_max_s={c['varying_delay_max_s']!r}: "
+                         f"longer than one control period ({period:g} s at design.rate_hz)")
+    return c

@@ -265,9 +265,6 @@ def build_report(plants: dict, cfg=None, progress: bool = True,
                            f"up to one period: all stable "
                            f"{all(v['all_stable'] for v in rep[key]['grid_to_period'].values())}")
     vmax = c["varying_delay_max_s"]
-    if vmax > dpsi.K_disc.dt:
-        raise ValueError(f"config key design.varying_delay_max_s={vmax!r}: longer than one "
-                         f"control period ({dpsi.K_disc.dt:g} s)")
     _say(progress, f"design: every delay sequence in [0, {vmax * 1e3:g}] ms (small gain), "
                    f"{P} plants")
     t0 = time.perf_counter()
@@ -442,7 +439,8 @@ def table_rows(rep: dict) -> list:
         rows.append((f"our {label}, delay varying in {lo * 1e3:g}..{hi * 1e3:g} ms", "-",
                      ("stable for every delay sequence" if v["all_certified"] else
                       f"certified on {v['certified']} of {v['plants']} plants")
-                     + f" (small gain {v['worst_bound']:.3f} < 1 worst)",
+                     + f" (worst small-gain product {v['worst_bound']:.3f}, "
+                     + ("< 1)" if v["all_certified"] else ">= 1: not proven)"),
                      f"all {v['plants']} plants, any delay from sample to sample (docs/design.md)"))
     rows.append(("report wall time", "-", f"{rep['wall_s']:.1f} s", "budget 60 s"))
     return rows

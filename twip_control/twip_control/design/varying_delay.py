@@ -21,12 +21,16 @@ exponentially stable for every delay sequence in [lo, hi] if
 
     sup_w || b^T (e^{jwT} I - M0)^{-1} S ||  x  max_tau || S^{-1} a(tau) ||  <  1
 
-for some invertible scaling S. S = U diag(d): U the directions a(tau) spans (its SVD over the
-delay grid), d found by a coordinate search (without it the bound is ~100 times worse: a(tau)
-is long along the motor-current direction, which the loop hardly feeds back). The sup over
-frequency is taken on a grid refined around its peak (as every margin of twip design), the max
-over tau on ``n_tau`` delays (a smooth curve). Sufficient, not necessary: a bound >= 1 proves
-nothing either way.
+for some invertible scaling S. Here S = U_r diag(d) on the r = 4 leading directions U_r of
+a(tau) (its SVD over the delay grid), d found by a coordinate search (without it the bound is
+~100 times worse: a(tau) is long along the motor-current direction, which the loop hardly feeds
+back); what a(tau) has outside those directions (~1e-6 of it here) is added with the unscaled
+gain (triangle inequality). Numerically, not symbolically: the sup over frequency is taken on
+a grid, refined around its peak and evaluated at every pole angle of M0 (as every margin of twip
+design is on a grid), the max over tau from ``n_tau`` samples with a slope margin
+(``_curve_max``). The model is the linear loop (saturations inactive), and a delay outside
+[lo, hi] even once (a missed deadline) is outside what it covers. Sufficient, not necessary: a
+bound >= 1 proves nothing either way.
 """
 from __future__ import annotations
 
@@ -51,11 +55,14 @@ def rank_one_structure(M_of_tau, n_plant: int, taus, tau0: float):
         raise ValueError("varying delay: u[k-1] - u[k] does not involve u[k-1] (b[n] = 0)")
     dM = Ms - M0[:, None]
     a = dM[..., n] / b[:, None, n:n + 1]
-    resid = np.max(np.abs(dM - a[..., :, None] * b[:, None, None, :]))
-    scale = max(float(np.max(np.abs(dM))), 1e-300)
-    if resid > 1e-8 * scale:
+    # per plant, relative to that plant's own change (and its M, for one whose M barely moves)
+    resid = np.abs(dM - a[..., :, None] * b[:, None, None, :]).max(axis=(1, 2, 3))
+    scale = np.maximum(np.abs(dM).max(axis=(1, 2, 3)), 1e-12 * np.abs(M0).max(axis=(1, 2)))
+    bad = resid > 1e-8 * scale
+    if np.any(bad):
+        i = int(np.argmax(resid / scale))
         raise ValueError(f"varying delay: M(tau) - M(tau0) is not rank one in the command "
-                         f"difference (residual {resid / scale:.1e} relative)")
+                         f"difference (plant {i}: residual {resid[i] / scale[i]:.1e} relative)")
     return M0, a, b
 
 
@@ -128,8 +135,13 @@ def small_gain_bound(M0, a, b, dt: float, w=None, directions: int = 4):
     ix = np.arange(P)
     peak = np.maximum(mag[ix, k], ml[ix, kl])
     at = np.where(ml[ix, kl] > mag[ix, k], wl[ix, kl], wf[k])
-    # max over the delay interval, not only its grid: the largest sample plus half a step times
-    # the largest slope between samples (a(tau) is smooth: da/dtau = e^{A (T - tau)} B)
+    # and at the angle of every pole of M0: a sharp resonance between grid points peaks there
+    wp = np.abs(np.angle(res.lam)) / dt                                   # (P, N)
+    mp = np.linalg.norm(res.times(np.exp(1j * wp * dt), Ur * d[:, None, :]), axis=-1)
+    kp = np.argmax(mp, axis=1)
+    at = np.where(mp[ix, kp] > peak, wp[ix, kp], at)
+    peak = np.maximum(peak, mp[ix, kp])
+    # max over the delay interval, not only its samples (_curve_max)
     gain_c = _curve_max(C / d[:, None, :])
     bound = peak * gain_c + res.norm_bound(zf) * rest
     # the small-gain theorem needs the nominal loop itself stable
@@ -138,10 +150,11 @@ def small_gain_bound(M0, a, b, dt: float, w=None, directions: int = 4):
 
 
 def _curve_max(Y):
-    """Upper bound of max ||y(tau)|| over the interval from samples Y (P, nt, r) on a uniform
-    grid: the largest sample plus half the largest step between neighbours."""
-    return np.linalg.norm(Y, axis=-1).max(-1) + \
-        0.5 * np.linalg.norm(np.diff(Y, axis=1), axis=-1).max(-1)
+    """max ||y(tau)|| over the interval from samples Y (P, nt, r) of a smooth curve on a uniform
+    grid: the largest sample plus the largest step between neighbours. Any tau is within half a
+    step of a sample, so this allows the slope twice the largest chord slope (a(tau) is smooth:
+    da/dtau = e^{A (T - tau)} B on the plant rows): a margin for curvature, not a proof of it."""
+    return np.linalg.norm(Y, axis=-1).max(-1) + np.linalg.norm(np.diff(Y, axis=1), axis=-1).max(-1)
 
 
 def varying_delay_check(M_of_tau, n_plant: int, lo: float, hi: float, dt: float,

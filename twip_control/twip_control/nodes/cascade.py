@@ -91,7 +91,7 @@ class Cascade(ShellNode):
         cmd = got["intent"]
         k = cmd.stamp_ns
         wc = self.decision.walk_command(cmd)
-        co = self.core.step(wc.v_ff, wc.e_p)
+        co = self.core.step(wc.v_ff, wc.e_p, walker_release=not wc.overridden)
         # V_psi first: the mixer (and so the plant) waits for it; the state is for the record
         self.pub_v.publish(cv.voltage_to_msg("balance_voltage", k, co.v_psi))
         self.pub_state.publish(cv.cascade_state_to_msg(k, (co.psi_ref, co.v_ref, co.p_ref,
