@@ -2,7 +2,8 @@
 
 The graph applies each command when it arrives (plant_sim's realtime mode, the robot), so the
 delay tau_k of sample k varies in [0, T]. Stability at each constant delay does not imply
-stability of the time-varying loop; this module certifies it (numerically) for *every* delay sequence in a range.
+stability of the time-varying loop; this module certifies it (numerically) for *every* delay
+sequence in a range.
 
 With the delay tau_k, the ZOH plant of design.discrete.zoh_delay_batch is
 
