@@ -132,7 +132,7 @@ def declare_mapping(node: Node, prefix: str, defaults: dict, description: str) -
 _SUFFIX_RANGES = (
     ("_v", 0.0, 48.0), ("_deg", -360.0, 360.0), ("_dps", 0.0, 2000.0), ("_s", 0.0, 60.0),
     ("_hz", 0.0, 1e6), ("_n", 0.0, 1000.0), ("_nm", 0.0, 100.0), ("_m", 0.0, 1000.0),
-    ("_mps", 0.0, 10.0), ("_ohm", 0.0, 1e9), ("_rad_s", -1e6, 1e6),
+    ("_mps", 0.0, 10.0), ("_mps2", 0.0, 100.0), ("_ohm", 0.0, 1e9), ("_rad_s", -1e6, 1e6),
 )
 
 
