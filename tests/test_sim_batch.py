@@ -60,3 +60,54 @@ def test_grid_corners_balance_and_settle_delivered_and_paper():
         for i in range(n):
             assert MX.settling_time(rec["t"], psi[:, i] - math.radians(1.0),
                                     math.radians(0.475)) is not None, (sets, i)
+
+
+def _short_walk():
+    """walk_assist shortened: hands on at 0.5-1 s, 15 N until 4 s, let go, 8 s in all."""
+    return dataclasses.replace(
+        SC.get("walk_assist"), name="short_walk", duration_s=8.0,
+        hand_keyframes=((0.5, 0.0, 0.0), (1.0, 7.5, 7.5), (4.0, 7.5, 7.5), (4.0001, 0.0, 0.0),
+                        (8.0, 0.0, 0.0)),
+        windows={"walk": (2.5, 4.0), "release": (4.0, 8.0), "hold": (7.0, 8.0)})
+
+
+def test_batch_walk_release_equals_scalar_runs():
+    # the stop logic after a walk (cores/position.py stop_dir, cores/velocity.py walk_edge) has
+    # a batch form: each plant of a batch gets what its one-plant run gets. Walking runs agree
+    # to rounding, not bit for bit (the difference, 1e-16 V, starts with the walk command, also
+    # with the stop logic off)
+    sc = _short_walk()
+    base = load_plant_params("paper")
+    plants = [base, base.replace(l=0.4, M=15.0), base.replace(f_bw=3.0, l=0.2)]
+    seeds, bps = [21, 22, 23], [1.0, 0.0, 1.0]
+    b = offline.run_batch(sc, PlantParams.stack(plants), seeds, bps)
+    for i, (p, s, bp) in enumerate(zip(plants, seeds, bps)):
+        r = offline.run(sc, params=p, seed=s, balance_point_deg=bp)
+        for key in ("v_left", "v_ref", "psi_ref"):
+            assert np.allclose(b[key][:, i], r.rec[key], rtol=0, atol=1e-9), (i, key)
+        assert np.abs(r.rec["v_ref"]).max() > 0.3  # it did walk
+
+
+def test_letting_go_holds_without_rolling_back_on_the_grid_corners():
+    # walk_assist on the 27 plants of the 3 x 3 x 3 grid of Section 3's ranges, balance point
+    # 1 deg: every plant stops within 0.5 m and rolls back less than 0.16 m (on all 1331 plants,
+    # measured with a script: at most 0.38 m / 0.12 m; before the stop logic 0.29 m / 0.40 m)
+    from twip_sim.sweep import grid
+    base = load_plant_params("paper")
+    plants, _ = grid(base, cfg={"sweep": {"sections": 2}})
+    n = len(plants.M)
+    off = offline.parse_sets(("cascade.position.stop_decel_mps2=0",
+                              "cascade.velocity.restore_balance_point_after_walk=false"))
+    roll = {}
+    for key, (d, c, s) in (("on", (None, None, None)), ("off", off)):
+        rec = offline.run_batch("walk_assist", plants, list(range(n)), np.full(n, 1.0),
+                                design_cfg=d, control_overrides=c, sim_overrides=s)
+        t, p, v, psi = rec["t"], rec["p"], rec["v"], rec["psi"]
+        assert np.all(np.abs(psi) < np.radians(30)), key  # all balanced
+        ahead = p[t >= 25.0] - p[t >= 25.0][0]
+        roll[key] = (np.maximum.accumulate(ahead, axis=0) - ahead).max(0)
+        if key == "on":
+            assert np.abs(ahead).max() < 0.5
+            assert np.abs(v[t >= 31.0]).max() < 0.1
+    assert roll["on"].max() < 0.16
+    assert np.median(roll["off"]) > 0.25 > np.median(roll["on"]) + 0.1
