@@ -226,3 +226,23 @@ def test_launcher_scenarios_come_from_the_simulator_registry():
     assert tuple(opt.choices) == L.SCENARIOS
     for sc in L.SCENARIOS:  # each one sets up: plant_sim knows it
         assert L.scenario_overrides(sc, "lockstep", 0)["plant_sim"]["scenario"] == sc
+
+
+def test_the_run_summary_counts_commands_beyond_the_certified_varying_delay():
+    import numpy as np
+
+    from twip_bringup.cmd_launch import summary_lines
+    # five fresh commands (two beyond 15 ms) and one held one (a missed deadline: not counted)
+    rec = {"applied_delay_s": np.array([0.003, 0.007, 0.012, 0.016, 0.024, 0.003]),
+           "cmd_fresh": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.0])}
+    d = L.applied_delay_summary(rec, 0.015)
+    assert (d["n"], d["beyond_certified"], d["max_ms"]) == (5, 2, 24.0)
+    assert d["p50_ms"] == 12.0 and d["certified_max_ms"] == 15.0
+    assert L.applied_delay_summary({}, 0.015) is None
+    info = {"scenario": "x", "mode": "realtime", "seed": 0, "samples": 6, "dt": 0.025,
+            "wall_s": 0.15, "missed_deadlines": 1}
+    m = {"psi": dict.fromkeys(("rise_time_s", "settling_time_s", "overshoot_deg", "mae_deg",
+                               "rmse_deg")),
+         "position": dict.fromkeys(("overshoot_mm", "mae_mm", "rmse_mm"))}
+    text = "\n".join(summary_lines(m, info, d))
+    assert "2 of 5 beyond the 15 ms certified for a varying delay" in text

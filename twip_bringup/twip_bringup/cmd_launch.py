@@ -81,8 +81,9 @@ def _v(x, unit, scale=1.0):
     return f"{x * scale:.3f} {unit}"
 
 
-def summary_lines(metrics: dict, info: dict) -> list:
-    """A Table-2-style summary (Section 4.2: rise/settling time, overshoot, MAE/RMSE)."""
+def summary_lines(metrics: dict, info: dict, delay: dict | None = None) -> list:
+    """A Table-2-style summary (Section 4.2: rise/settling time, overshoot, MAE/RMSE); ``delay``:
+    launcher.applied_delay_summary of the run."""
     p, pos = metrics["psi"], metrics["position"]
     lines = [f"scenario {info['scenario']} ({info['mode']}, seed {info['seed']}, "
              f"{info['samples']} samples = {info['samples'] * info['dt']:.2f} s simulated, "
@@ -105,6 +106,12 @@ def summary_lines(metrics: dict, info: dict) -> list:
         lat = info["latency_ms"]
         lines.append(f"  sample -> motor command (wall): p50 {lat['p50']:.2f} ms, "
                      f"p99 {lat['p99']:.2f} ms")
+    if delay:
+        lines.append(f"  commands acted after: p50 {delay['p50_ms']:.2f} ms, p99 "
+                     f"{delay['p99_ms']:.2f} ms, max {delay['max_ms']:.2f} ms; "
+                     f"{delay['beyond_certified']} of {delay['n']} beyond the "
+                     f"{delay['certified_max_ms']:g} ms certified for a varying delay "
+                     "(docs/design.md)")
     return lines
 
 
@@ -162,7 +169,9 @@ def run(args) -> int:
         if len(rec["t"]) < 2:
             print(f"run stopped after {len(rec['t'])} sample(s): too short for metrics")
             return 130 if interrupted else 1
-        for line in summary_lines(L.metrics_of(rec, info), info):
+        from twip_control.design.config import load_design_config
+        delay = L.applied_delay_summary(rec, load_design_config()["varying_delay_max_s"])
+        for line in summary_lines(L.metrics_of(rec, info), info, delay):
             print(line)
         if args.record:
             print()

@@ -486,6 +486,26 @@ def load_record(path) -> tuple:
     return rec, json.loads(path.with_suffix(".json").read_text())
 
 
+def applied_delay_summary(rec: dict, certified_max_s: float):
+    """How late the fresh commands of a run acted (realtime: when they arrived; lockstep: the
+    fixed actuation delay), against the range twip design certifies for a delay that varies from
+    sample to sample (design.varying_delay_max_s, docs/design.md). None without delays.
+    {p50_ms, p99_ms, max_ms, n, beyond_certified, certified_max_ms}; held commands (missed
+    deadlines) are counted by the run's missed deadlines, not here."""
+    import numpy as np
+    d = np.asarray(rec.get("applied_delay_s", ()), dtype=float)
+    if "cmd_fresh" in rec and len(d):
+        d = d[np.asarray(rec["cmd_fresh"]) == 1.0]
+    d = d[np.isfinite(d)]
+    if not d.size:
+        return None
+    return {"p50_ms": float(np.percentile(d, 50) * 1e3),
+            "p99_ms": float(np.percentile(d, 99) * 1e3), "max_ms": float(d.max() * 1e3),
+            "n": int(d.size),
+            "beyond_certified": int(np.sum(d > certified_max_s)),
+            "certified_max_ms": float(certified_max_s * 1e3)}
+
+
 def metrics_of(rec: dict, info: dict) -> dict:
     """The offline simulator's metrics (twip_sim.offline.Result.metrics) of a run record."""
     import numpy as np
