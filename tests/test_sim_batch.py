@@ -92,6 +92,7 @@ def test_letting_go_holds_without_rolling_back_on_the_grid_corners():
     # walk_assist on the 27 plants of the 3 x 3 x 3 grid of Section 3's ranges, balance point
     # 1 deg: every plant stops within 0.5 m and rolls back less than 0.16 m (on all 1331 plants,
     # measured with a script: at most 0.38 m / 0.12 m; before the stop logic 0.29 m / 0.40 m)
+    from twip_sim.metrics import roll_back
     from twip_sim.sweep import grid
     base = load_plant_params("paper")
     plants, _ = grid(base, cfg={"sweep": {"sections": 2}})
@@ -105,7 +106,7 @@ def test_letting_go_holds_without_rolling_back_on_the_grid_corners():
         t, p, v, psi = rec["t"], rec["p"], rec["v"], rec["psi"]
         assert np.all(np.abs(psi) < np.radians(30)), key  # all balanced
         ahead = p[t >= 25.0] - p[t >= 25.0][0]
-        roll[key] = (np.maximum.accumulate(ahead, axis=0) - ahead).max(0)
+        roll[key] = roll_back(p[t >= 25.0], v[t >= 25.0][0])
         if key == "on":
             assert np.abs(ahead).max() < 0.5
             assert np.abs(v[t >= 31.0]).max() < 0.1

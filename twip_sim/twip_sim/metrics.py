@@ -80,6 +80,14 @@ def position_overshoot(ep, departure_fraction: float = 0.01) -> float:
     return max(0.0, float(np.max(-side * ep)))
 
 
+def roll_back(p, v0=1.0):
+    """Largest roll back after letting go: the drop of the path length p (m; (n,) or (n, N),
+    time first) below its running maximum, in the direction of v0 (the speed when let go)."""
+    p = np.asarray(p, dtype=float)
+    ahead = np.where(np.asarray(v0) >= 0.0, 1.0, -1.0) * (p - p[0])
+    return (np.maximum.accumulate(ahead, axis=0) - ahead).max(axis=0)
+
+
 def table2(t, psi, position, psi_target=None, p_target=0.0, band_deg=BAND_DEG,
            tail_fraction=0.25) -> dict:
     """The metrics object for one run (see module doc). t s, psi rad, position m."""

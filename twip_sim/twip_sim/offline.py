@@ -212,11 +212,8 @@ def scenario_figures(res: Result) -> dict:
         x0, y0 = r["x"][m][0], r["y"][m][0]
         out["stop_distance_m"] = float(np.max(np.hypot(r["x"][m] - x0, r["y"][m] - y0)))
         out["release_speed_mps"] = float(r["v"][m][0])
-        # how far it then rolls back towards the walker: the largest drop of the path length
-        # below its running maximum, in the direction it was moving when let go
-        d = 1.0 if r["v"][m][0] >= 0.0 else -1.0
-        ahead = d * (r["p"][m] - r["p"][m][0])
-        out["release_rollback_m"] = float(np.max(np.maximum.accumulate(ahead) - ahead))
+        # how far it then rolls back towards the walker
+        out["release_rollback_m"] = float(MX.roll_back(r["p"][m], r["v"][m][0]))
     if "hold" in w:
         m = _window(r, w["hold"])
         out["hold_drift_m"] = float(np.max(np.hypot(r["x"][m] - r["x"][m][0],

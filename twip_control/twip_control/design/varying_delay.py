@@ -125,20 +125,24 @@ def small_gain_bound(M0, a, b, dt: float, w=None, directions: int = 4):
                 cand[:, :, j] += step * offs
                 th = cand[np.arange(P), np.argmin(_bound(Q, C2, cand), axis=1)][:, None]
     d = np.exp(th[:, 0])
+    VX = res.Vi @ (Ur * d[:, None, :])                 # the scaled directions, once for all z
+
+    def scaled(z):
+        return np.linalg.norm(res.poles(z) @ VX, axis=-1)
     # final: a dense grid, refined around each plant's peak
     wf = np.concatenate([[0.0], np.logspace(-4, np.log10(wn), 800)[:-1], [wn]])
     zf = np.exp(1j * wf * dt)
-    mag = np.linalg.norm(res.times(zf, Ur * d[:, None, :]), axis=-1)   # (P, W)
+    mag = scaled(zf)                                                   # (P, W)
     k = np.argmax(mag, axis=1)
     wl = np.linspace(wf[np.maximum(k - 1, 0)], wf[np.minimum(k + 1, len(wf) - 1)], 41).T
-    ml = np.linalg.norm(res.times(np.exp(1j * wl * dt), Ur * d[:, None, :]), axis=-1)
+    ml = scaled(np.exp(1j * wl * dt))
     kl = np.argmax(ml, axis=1)
     ix = np.arange(P)
     peak = np.maximum(mag[ix, k], ml[ix, kl])
     at = np.where(ml[ix, kl] > mag[ix, k], wl[ix, kl], wf[k])
     # and at the angle of every pole of M0: a sharp resonance between grid points peaks there
     wp = np.abs(np.angle(res.lam)) / dt                                   # (P, N)
-    mp = np.linalg.norm(res.times(np.exp(1j * wp * dt), Ur * d[:, None, :]), axis=-1)
+    mp = scaled(np.exp(1j * wp * dt))
     kp = np.argmax(mp, axis=1)
     at = np.where(mp[ix, kp] > peak, wp[ix, kp], at)
     peak = np.maximum(peak, mp[ix, kp])
