@@ -26,3 +26,19 @@ for p in reversed(_src):
         sys.path.insert(0, p)
 os.environ["PYTHONPATH"] = os.pathsep.join(_src + [os.environ.get("PYTHONPATH", "")]).rstrip(
     os.pathsep)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Tests SIGKILL rclpy processes (faults, bag recovery); each leaves a Fast DDS segment in
+    /dev/shm. Remove those (only segments no living process holds; twip_bringup.shm_clean)."""
+    from twip_bringup.shm_clean import clean_zombies
+    try:
+        res = clean_zombies()
+    except Exception as e:  # the run's verdict stands; say why /dev/shm was not cleaned
+        msg = f"/dev/shm not cleaned: {e}"
+    else:
+        msg = ("/dev/shm: no fastdds tool to clean it" if res is None else
+               f"/dev/shm: removed {res.segments} zombie Fast DDS segments, {res.ports} ports")
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        reporter.write_line(msg)

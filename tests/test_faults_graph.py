@@ -22,6 +22,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from twip_bringup import launcher as L
+from twip_bringup import shm_clean
 from twip_msgs_py import contract
 
 DT = 0.025
@@ -310,10 +311,13 @@ def test_killed_controller_zero_voltage_within_100_ms_and_the_dead_node_is_named
     paused = threading.Event()
     pause = {"kind": "pause", "target": "clock", "t0": KILL_AT, "t1": KILL_AT + DT / 2,
              "value": 10.0}  # wall s: ample time for the 50 ms supervision poll to kill
-    rec, info, trans, bag, died, _ = _run(tmp_path, "walk_assist", 4.0, faults=[pause],
-                                          over=over, every=_killer(victim, paused),
-                                          engaged=paused, mark=PAUSED)
+    rec, info, trans, bag, died, logs = _run(tmp_path, "walk_assist", 4.0, faults=[pause],
+                                             over=over, every=_killer(victim, paused),
+                                             engaged=paused, mark=PAUSED)
     assert died is not None and died.name == victim and died.code == -signal.SIGKILL, died
+    if shm_clean.find_tool() is not None:  # /dev/shm cleaned once after the killed node
+        said = f"[launcher] {victim} ended by a signal: fastdds shm clean removed"
+        assert sum(said in ln for ln in logs) == 1, logs[-5:]
     t, vl, vr = rec["t"], rec["v_left"], rec["v_right"]
     if victim == "mixer":
         fresh = rec["cmd_fresh"] > 0

@@ -212,6 +212,7 @@ class Graph:
         self.tails: dict[str, collections.deque] = {}  # last TAIL_LINES lines per node
         self.t_start = None
         self.run_started = threading.Event()  # plant_sim logged START_MARK: sample 0 is out
+        self._shm_cleaned = False
 
     def start(self) -> None:
         self.t_start = time.monotonic()
@@ -339,7 +340,27 @@ class Graph:
                 self.log(f"[launcher] {n}: its DDS teardown hung and its "
                          f"{TEARDOWN_ALARM_S:g} s alarm ended it; counted as exit 0")
                 codes[n] = 0
+        killed = sorted(n for n, c in codes.items() if c is not None and c < 0)
+        if killed and not self._shm_cleaned:
+            self._shm_cleaned = True
+            self._clean_shm(killed)
         return codes
+
+    def _clean_shm(self, killed: Sequence[str]) -> None:
+        """A node ended by a signal leaves its Fast DDS segment in /dev/shm: remove it
+        (``fastdds shm clean``, shm_clean.py)."""
+        from .shm_clean import clean_zombies
+        try:
+            res = clean_zombies()
+        except (OSError, RuntimeError, subprocess.TimeoutExpired) as e:
+            self.log(f"[launcher] could not clean /dev/shm after {', '.join(killed)}: {e}")
+            return
+        if res is None:
+            self.log(f"[launcher] {', '.join(killed)} ended by a signal; no `fastdds` tool to "
+                     "remove the shared memory they leave in /dev/shm")
+        else:
+            self.log(f"[launcher] {', '.join(killed)} ended by a signal: fastdds shm clean "
+                     f"removed {res.segments} leftover segments and {res.ports} ports")
 
     def _signal_group(self, names: Sequence[str], grace: float) -> None:
         for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
