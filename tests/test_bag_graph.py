@@ -74,6 +74,6 @@ def test_paper_figure_from_the_bag(graph_run, tmp_path):
     rec = figure_record(load_run(res.bag))
     run_rec, _ = launcher.load_record(d / "run")
     np.testing.assert_allclose(rec["psi"], run_rec["psi"], atol=1e-12)
-    for k in ("v_left", "v_right", "psi_ref", "v_ref"):  # the same numbers, through DDS
+    for k in ("v_left", "v_right", "psi_ref", "v_ref", "w"):  # the same numbers, through DDS
         assert np.array_equal(rec[k], run_rec[k]), k
     assert np.isfinite(rec["v_psi"]).all() and np.isfinite(rec["torque"]).all()

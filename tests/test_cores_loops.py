@@ -259,7 +259,9 @@ def test_velocity_loop_regulates_the_momentum_speed():
         # at -0.4 rad/s, so the odometry's v is 0
         od = cas.odometry(0.0, 0.4, 0.0, 0.0, 0.0, 0.0, -0.4, -0.4)
         assert od.v == 0.0
-        out[lever] = cas.step(0.0).psi_ref
+        co = cas.step(0.0)
+        assert co.w == pytest.approx(lever * 0.4) and co.v == 0.0  # /cascade/state's w and v
+        out[lever] = co.psi_ref
     ref = VelocityLoop(cas.velocity.kp, cas.velocity.ki, cas.velocity.dt, math.radians(3.0),
                        cas.velocity.tt, speed_filter_tc_s=cfg["cascade"]["velocity"][
                            "speed_filter_tc_s"])

@@ -37,6 +37,7 @@ def test_lockstep_graph_equals_offline(tmp_path, scenario, duration, seed):
         assert diff <= 1e-9, f"{key}: max abs difference {diff} V"
     np.testing.assert_array_equal(rec["psi"], off["psi"])
     np.testing.assert_array_equal(rec["psi_ref"], off["psi_ref"])
+    np.testing.assert_array_equal(rec["w"], off["w"])  # /cascade/state's momentum speed
     assert L.metrics_of(rec, info) == L.metrics_of(off, off_info)
     if scenario == "goto":  # the goal was acted on: the robot turned towards it
         assert abs(off["yaw_rate_ff"][-1]) > 0 or abs(rec["phi"][-1]) > 1e-3

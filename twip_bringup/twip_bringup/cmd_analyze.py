@@ -410,9 +410,9 @@ def figure_record(run: dict) -> dict:
     put("f_r", ser["handrail_right"], lambda m: m.wrench.force.x)
     put("v_ff", ser.get("intent", []), lambda m: m.twist.linear.x)
     put("yaw_rate_ff", ser.get("intent", []), lambda m: m.twist.angular.z)
-    for ref in ("psi_ref", "v_ref", "p_ref"):
+    for ref in ("psi_ref", "v_ref", "p_ref", "w"):  # w: NaN in bags from before it was added
         put(ref, ser.get("cascade_state", []),
-            lambda m, ref=ref: dict(zip(m.name, m.position))[ref])
+            lambda m, ref=ref: dict(zip(m.name, m.position)).get(ref, math.nan))
     # Eq. (32)-(33) with the run's handrail_intent parameters (when the bag has them)
     ip = run.get("intent_params") or {}
     thr, d = ip.get("force_threshold_n"), ip.get("sensor_half_distance_m")

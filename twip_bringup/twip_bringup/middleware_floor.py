@@ -125,7 +125,7 @@ def sample_msg(key: str):
         "intent": lambda: cv.intent_to_msg(cv.IntentSample(0, 0.1, 0.0)),
         "odom": lambda: cv.odom_to_msg("odom", odom),
         "balance_voltage": lambda: cv.voltage_to_msg("balance_voltage", 0, 1.5),
-        "cascade_state": lambda: cv.cascade_state_to_msg(0, (0.01, 0.3, 0.0, 0.1, 0.3)),
+        "cascade_state": lambda: cv.cascade_state_to_msg(0, (0.01, 0.3, 0.0, 0.1, 0.3, 0.3)),
         "steering_voltage": lambda: cv.voltage_to_msg("steering_voltage", 0, -0.2),
         "device_motor_cmd": lambda: cv.motor_cmd_to_msg(0, 1.6, 1.4),
         # the supervisor's 20 key/values (SupervisorOutput.as_dict + the node's own)

@@ -113,9 +113,10 @@ _TOPICS = [
           FRAME_BASE, "effort[0] = V_phi, V", CONTROL_RATE_HZ, "steering",
           "Yaw-channel voltage of the steering loop."),
     Topic("cascade_state", "/cascade/state", "sensor_msgs/msg/JointState", COMMAND, FRAME_BASE,
-          "position by name: psi_ref rad, v_ref m/s, p_ref m, p m, v m/s", CONTROL_RATE_HZ,
-          "cascade", "References inside the cascade (Fig. 11), for analysis and the run record; "
-          "never an input of a controller."),
+          "position by name: psi_ref rad, v_ref m/s, p_ref m, p m, v m/s, w m/s",
+          CONTROL_RATE_HZ, "cascade", "References inside the cascade (Fig. 11) and w = v + "
+          "lambda dpsi, the momentum speed the velocity loop regulates (before its low-pass); "
+          "for analysis and the run record, never an input of a controller."),
     Topic("odom", "/odom", "nav_msgs/msg/Odometry", SENSOR, FRAME_ODOM,
           "pose m / rad, twist m/s, rad/s; child_frame_id base_link", CONTROL_RATE_HZ, "cascade",
           "Dead-reckoned odometry from encoders and IMU yaw."),

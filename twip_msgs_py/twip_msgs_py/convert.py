@@ -242,7 +242,7 @@ def voltage_from_msg(msg: JointState, key: str, limit: float = MAX_VOLTAGE, **kw
     return s.stamp_ns, s.effort[0]
 
 
-CASCADE_STATE = ("psi_ref", "v_ref", "p_ref", "p", "v")
+CASCADE_STATE = ("psi_ref", "v_ref", "p_ref", "p", "v", "w")  # w: the momentum speed (m/s)
 
 
 def cascade_state_to_msg(stamp_ns: int, values: Sequence[float], key: str = "cascade_state"):

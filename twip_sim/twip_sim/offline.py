@@ -32,7 +32,7 @@ from . import scenarios as SC
 RECORD = ("t", "v_left", "v_right", "v_psi", "v_phi", "psi_ref", "v_ref", "p_ref", "phi_ref",
           "psi_meas", "v_meas", "p_meas", "phi_meas", "x_meas", "y_meas", "yaw_meas",
           "psi", "dpsi", "v", "p", "phi", "x", "y",
-          "f_l", "f_r", "f_l_true", "f_r_true", "force", "torque", "v_ff", "yaw_rate_ff")
+          "f_l", "f_r", "f_l_true", "f_r_true", "force", "torque", "v_ff", "yaw_rate_ff", "w")
 
 
 # Outer-loop tunings (docs/simulation.md, "Results"). The shipped default (config/design.yaml
@@ -278,7 +278,7 @@ def run(scenario, params="paper", seed=0, balance_point_deg=None, noise=None,
         rows.append((t, mo.v_left, mo.v_right, mo.v_psi, mo.v_phi, co.psi_ref, co.v_ref,
                      co.p_ref, so.phi_ref, psi, od.v, od.s, so.phi, od.x, od.y, od.yaw, tr.psi,
                      tr.dpsi, tr.v, tr.s, tr.phi, tr.x, tr.y, f_l, f_r, hl, hr, intent.force,
-                     intent.torque, cmd.v_ff, cmd.yaw_rate_ff))
+                     intent.torque, cmd.v_ff, cmd.yaw_rate_ff, co.w))
     wall = time.perf_counter() - t_wall
     arr = np.array(rows, dtype=float)
     rec = {key: arr[:, i].copy() for i, key in enumerate(RECORD)}

@@ -11,6 +11,8 @@ import math
 import numpy as np
 
 DEG = 180.0 / math.pi
+# the speed the velocity loop regulates (cores/cascade.py): w = v + lambda dpsi
+W_SERIES = ("w", "w (C_v input)", 1.0)
 # panel: (title, [(record key, legend, scale)], y label)
 PANELS = {
     "velocity": [
@@ -18,13 +20,13 @@ PANELS = {
         ("(d) psi response", [("psi", "psi (true)", DEG), ("psi_meas", "psi (IMU)", DEG)],
          "deg"),
         ("(e) control signal V_psi", [("v_psi", "V_psi", 1.0)], "V"),
-        ("(f) velocity v", [("v", "v", 1.0)], "m/s"),
+        ("(f) velocity v", [("v", "v", 1.0), W_SERIES], "m/s"),
         ("(g) position p", [("p", "p", 1.0)], "m")],
     "position_hold": [
         ("(c) online V_ref adjustment", [("v_ref", "V_ref", 1.0)], "m/s"),
         ("(d) psi response", [("psi", "psi (true)", DEG), ("psi_ref", "psi_ref", DEG)], "deg"),
         ("(e) control signal V_psi", [("v_psi", "V_psi", 1.0)], "V"),
-        ("(f) velocity v", [("v", "v", 1.0)], "m/s"),
+        ("(f) velocity v", [("v", "v", 1.0), W_SERIES], "m/s"),
         ("(g) position p", [("p", "p", 1.0)], "m"),
         ("(h) position p after 3 s, zoom", [("p", "p", 1e3)], "mm", 3.0)],
     "push": [
@@ -58,6 +60,8 @@ BALANCE = [("psi response", [("psi", "psi", DEG)], "deg"),
 def _panel(ax, r, title, series, unit, t_min=None):
     m = slice(None) if t_min is None else r.rec["t"] >= t_min
     for key, label, scale in series:
+        if key not in r.rec:  # e.g. w in a record from before /cascade/state carried it
+            continue
         ax.plot(r.rec["t"][m], r.rec[key][m] * scale, label=label, lw=1.0)
     ax.set_title(title, fontsize=9)
     ax.set_xlabel("t (s)", fontsize=8)

@@ -6,7 +6,7 @@ A node owns one CascadeCore and calls, for every sample k (t_k = k T_s):
 1. ``odometry(imu, wheels)`` as soon as /imu/data and /joint_states of sample k are paired; the
    result is what /odom of sample k carries (the intent stage needs it in go-to mode);
 2. ``step(cmd)`` when the motion command (/handrail/intent) of sample k arrives: returns
-   ``CascadeOutput`` (V_psi for /balance/voltage, plus the internals psi_ref, v_ref, p_ref).
+   ``CascadeOutput`` (V_psi for /balance/voltage, plus the internals psi_ref, v_ref, p_ref, w).
 
 Inputs are SI floats exactly as the messages carry them (psi and phi from the IMU quaternion,
 wheel angles/rates from JointState, the intent fields), so the graph and the offline simulator
@@ -35,6 +35,8 @@ class CascadeOutput(NamedTuple):
     p_ref: Any    # m, the position loop's hold point
     p: Any        # m, odometry path length used
     v: Any        # m/s, odometry speed used
+    w: Any        # m/s, the speed the velocity loop regulates: w = v + lambda dpsi (the momentum
+    #               speed; = v when momentum_lever_m is 0), before the loop's low-pass
 
 
 class CascadeCore:
@@ -131,4 +133,4 @@ class CascadeCore:
             psi_ref = self.velocity.step(v_ref, w, hold)
         v_psi = self.balance.step(psi_ref, od.pitch)
         p_ref = self.position.p_ref if self.loops == "position" else 0.0 * od.s
-        return CascadeOutput(v_psi, psi_ref, v_ref, p_ref, od.s, od.v)
+        return CascadeOutput(v_psi, psi_ref, v_ref, p_ref, od.s, od.v, w)

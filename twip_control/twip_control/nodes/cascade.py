@@ -95,7 +95,7 @@ class Cascade(ShellNode):
         # V_psi first: the mixer (and so the plant) waits for it; the state is for the record
         self.pub_v.publish(cv.voltage_to_msg("balance_voltage", k, co.v_psi))
         self.pub_state.publish(cv.cascade_state_to_msg(k, (co.psi_ref, co.v_ref, co.p_ref,
-                                                           co.p, co.v)))
+                                                           co.p, co.v, co.w)))
         self.stage.done(k)
         self.tick_diagnostics(k)
 

@@ -460,7 +460,7 @@ class PlantSim(ShellNode):
         return {"sample": self.k, "samples": self.n, "mode": self.p["mode"]}
 
 
-_STATE_KEYS = ("psi_ref", "v_ref", "p_ref")  # from /cascade/state
+_STATE_KEYS = ("psi_ref", "v_ref", "p_ref", "w")  # from /cascade/state
 _REC_KEYS = ("t", "v_left", "v_right", "psi", "dpsi", "v", "p", "phi", "x", "y", "f_l_true",
              "f_r_true", "cmd_fresh") + _STATE_KEYS
 # timing columns (not simulation results; the lockstep == offline comparisons skip them):
