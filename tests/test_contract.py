@@ -170,3 +170,17 @@ def test_docs_topics_md_is_generated_from_the_contract():
     assert out in text, "docs/topics.md is stale: regenerate with `twip topics --markdown`"
     for t in contract.TOPICS.values():
         assert f"`{t.name}`" in text
+
+
+def test_cascade_state_carries_w_and_reads_the_older_layout():
+    vals = (0.01, 0.3, 0.5, 0.4, 0.29, 0.31)
+    stamp, got = cv.cascade_state_from_msg(cv.cascade_state_to_msg(7, vals))
+    assert stamp == 7 and got == dict(zip(cv.CASCADE_STATE, vals))
+    old = cv.joints_to_msg("cascade_state", 7, position=vals[:5],  # a bag from before w
+                           names=cv.CASCADE_STATE_BEFORE_W)
+    _, got = cv.cascade_state_from_msg(old)
+    assert math.isnan(got.pop("w")) and got == dict(zip(cv.CASCADE_STATE_BEFORE_W, vals[:5]))
+    bad = cv.cascade_state_to_msg(7, vals)
+    bad.name = ["psi_ref", "v_ref", "p_ref", "p", "w", "v"]
+    with pytest.raises(ContractError, match="joint names"):
+        cv.cascade_state_from_msg(bad)

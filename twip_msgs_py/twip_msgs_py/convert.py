@@ -250,10 +250,14 @@ def cascade_state_to_msg(stamp_ns: int, values: Sequence[float], key: str = "cas
     return joints_to_msg(key, stamp_ns, position=values, names=CASCADE_STATE)
 
 
+CASCADE_STATE_BEFORE_W = CASCADE_STATE[:-1]  # bags recorded before 2026-12-14
+
+
 def cascade_state_from_msg(msg: JointState, key: str = "cascade_state", **kw) -> tuple:
-    """(stamp_ns, {name: value})."""
-    s = joints_from_msg(msg, key, require=("position",), names=CASCADE_STATE, **kw)
-    return s.stamp_ns, dict(zip(CASCADE_STATE, s.position))
+    """(stamp_ns, {name: value}); w is NaN in a message of the older layout without it."""
+    names = CASCADE_STATE_BEFORE_W if tuple(msg.name) == CASCADE_STATE_BEFORE_W else CASCADE_STATE
+    s = joints_from_msg(msg, key, require=("position",), names=names, **kw)
+    return s.stamp_ns, {"w": math.nan, **dict(zip(names, s.position))}
 
 
 # --------------------------------------------------------------------------- wrenches
