@@ -238,3 +238,29 @@ def test_replay_says_when_a_topic_has_no_subscriber_after_the_wait(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
     assert "no subscriber on /device/motor_cmd after --wait-for-subscribers 0.2 s" in p.stderr
+
+
+@pytest.mark.parametrize("bad,needle", [
+    ("plant_sim.params=table1", "set by --params"),
+    ("plant_sim.balance_point_deg=3", "set by --balance-point"),
+    ("mixer.motor_voltage_limit_v=1e9", "outside the range [0.0, 48.0] of its unit"),
+    ("cascade.balance.voltage_limit_v=-1.0", "outside the range [0.0, 48.0] of its unit"),
+    ("plant_sim.noise=maybe", "plant_sim.noise='maybe': expected true or false"),
+])
+def test_set_keys_the_run_would_ignore_or_a_node_would_refuse_are_refused(bad, needle, capsys):
+    rc, err = _run(["sim", "--scenario", "balance", "--set", bad], capsys)
+    assert rc == 2 and needle in err, err
+
+
+def test_a_config_file_that_is_not_yaml_names_file_and_line(tmp_path, monkeypatch, capsys):
+    import shutil
+    cfg = tmp_path / "config"
+    shutil.copytree(pathlib.Path(__file__).resolve().parents[1] / "config", cfg)
+    text = (cfg / "control.yaml").read_text().splitlines()
+    i = next(n for n, line in enumerate(text) if line.strip().startswith("mode: walk"))
+    text[i] = text[i].replace("mode: walk", "mode: [walk,")
+    (cfg / "control.yaml").write_text("\n".join(text) + "\n")
+    monkeypatch.setenv("TWIP_CONFIG_DIR", str(cfg))
+    rc, err = _run(["sim", "--scenario", "balance"], capsys)
+    assert rc == 2 and f"{cfg / 'control.yaml'}: line " in err and "not valid YAML" in err, err
+    assert "Traceback" not in err

@@ -246,3 +246,30 @@ def test_the_run_summary_counts_commands_beyond_the_certified_varying_delay():
          "position": dict.fromkeys(("overshoot_mm", "mae_mm", "rmse_mm"))}
     text = "\n".join(summary_lines(m, info, d))
     assert "2 of 5 beyond the 15 ms certified for a varying delay" in text
+
+
+def _node_with_config(tmp_path, module, edit):
+    """Run node ``module`` on a copy of config/ changed by ``edit(control_yaml_text)``."""
+    import os
+    import shutil
+    cfg = tmp_path / "config"
+    shutil.copytree(ROOT / "config", cfg)
+    path = cfg / "control.yaml"
+    path.write_text(edit(path.read_text()))
+    env = {**os.environ, "TWIP_CONFIG_DIR": str(cfg)}
+    return subprocess.run([sys.executable, "-m", module], capture_output=True, text=True,
+                          timeout=60, env=env)
+
+
+@pytest.mark.parametrize("module,edit,needle", [
+    ("twip_control.nodes.handrail_intent",
+     lambda t: "\n".join(ln for ln in t.splitlines() if "force_timeout_s:" not in ln),
+     "missing key(s) ['force_timeout_s']"),
+    ("twip_control.nodes.cascade", lambda t: t.replace("mode: walk", "mode: [walk,", 1),
+     "not valid YAML"),
+])
+def test_a_node_with_a_broken_config_file_exits_2_naming_it(tmp_path, module, edit, needle):
+    p = _node_with_config(tmp_path, module, edit)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert "config error" in p.stderr and needle in p.stderr and "Traceback" not in p.stderr, \
+        p.stderr

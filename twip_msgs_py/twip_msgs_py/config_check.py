@@ -10,6 +10,24 @@ from __future__ import annotations
 from typing import Any, Iterable, Mapping, Type
 
 
+class ConfigFileError(ValueError):
+    """A config file that is not valid YAML; names the file, line and column."""
+
+
+def load_yaml(path) -> Any:
+    """The YAML document of ``path``; a syntax error becomes ConfigFileError naming the file
+    and where in it (instead of a parser traceback)."""
+    import yaml
+    with open(path, encoding="utf-8") as fh:
+        try:
+            return yaml.safe_load(fh)
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            what = getattr(e, "problem", None) or str(e).splitlines()[0]
+            raise ConfigFileError(f"{path}:{where}: not valid YAML: {what}") from None
+
+
 def check_keys(params: Mapping[str, Any], required: Iterable[str], optional: Iterable[str] = (),
                where: str = "", error: Type[Exception] = ValueError) -> None:
     """Raise ``error`` naming ``where.key`` for a non-mapping, an unknown or a missing key."""

@@ -23,7 +23,9 @@ from rclpy.node import Node
 
 from twip_msgs_py import contract
 from twip_msgs_py import convert as cv
+from twip_msgs_py.config_check import ConfigFileError
 from twip_msgs_py.qos import qos_profile
+from twip_msgs_py.units import range_for
 
 _PTYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
           bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING}
@@ -127,22 +129,6 @@ def declare_mapping(node: Node, prefix: str, defaults: dict, description: str) -
     return {k: got[f"{prefix}.{k}"] for k in defaults}
 
 
-# Ranges by unit suffix for the core parameters declared from the config files (the cores check
-# the semantics again and name the key; these bounds make the descriptors say what is physical).
-_SUFFIX_RANGES = (
-    ("_v", 0.0, 48.0), ("_deg", -360.0, 360.0), ("_dps", 0.0, 2000.0), ("_s", 0.0, 60.0),
-    ("_hz", 0.0, 1e6), ("_n", 0.0, 1000.0), ("_nm", 0.0, 100.0), ("_m", 0.0, 1000.0),
-    ("_mps", 0.0, 10.0), ("_mps2", 0.0, 100.0), ("_ohm", 0.0, 1e9), ("_rad_s", -1e6, 1e6),
-)
-
-
-def _range_for(name: str):
-    for suffix, lo, hi in _SUFFIX_RANGES:
-        if name.endswith(suffix):
-            return lo, hi
-    return None, None
-
-
 def flatten(tree: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in tree.items():
@@ -173,7 +159,7 @@ def declare_tree(node: Node, tree: dict, prefix: str = "", description: str = ""
     for name, v in flatten(tree, prefix).items():
         if any(name.startswith(s) for s in skip) or isinstance(v, (list, tuple)) or v is None:
             continue
-        lo, hi = _range_for(name) if isinstance(v, float) else (None, None)
+        lo, hi = range_for(name) if isinstance(v, float) else (None, None)
         if lo is not None and not lo <= v <= hi:  # the file itself is out of range: refuse
             raise ConfigError(f"{node.get_name()}: config value {name}={v!r} is outside the "
                               f"range [{lo}, {hi}] of its unit")
@@ -489,7 +475,7 @@ def run_node(factory: Callable[[], ShellNode], args=None) -> int:
     try:
         try:
             node = factory()
-        except ConfigError as e:
+        except (ConfigError, ConfigFileError) as e:
             print(f"config error: {e}", file=sys.stderr, flush=True)
             return 2
         executor = make_executor()

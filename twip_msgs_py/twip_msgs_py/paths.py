@@ -33,9 +33,8 @@ def config_dir() -> pathlib.Path:
 def read_param_key(path, key: str):
     """The value of top-level ``key`` in the first ``<node>: ros__parameters:`` section of the
     ROS 2 parameter file ``path`` that has it (``/**`` or a node name); names file and key."""
-    import yaml
-    with open(path, encoding="utf-8") as f:
-        doc = yaml.safe_load(f) or {}
+    from twip_msgs_py.config_check import load_yaml
+    doc = load_yaml(path) or {}
     for body in (doc.values() if isinstance(doc, dict) else ()):
         params = body.get("ros__parameters") if isinstance(body, dict) else None
         if isinstance(params, dict) and key in params:

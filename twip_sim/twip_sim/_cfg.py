@@ -5,9 +5,8 @@ import math
 import pathlib
 from typing import Any, Mapping
 
-import yaml
 
-from twip_msgs_py.config_check import check_keys
+from twip_msgs_py.config_check import check_keys, load_yaml
 
 SIM_KEYS = ("params", "integration_rate_hz", "actuation_delay_s", "motor_voltage_limit_v",
             "balance_point_deg", "noise", "hand_push_fraction", "floor_contact_deg", "imu",
@@ -16,6 +15,7 @@ SIM_KEYS = ("params", "integration_rate_hz", "actuation_delay_s", "motor_voltage
 
 SIGNED = {"balance_point_deg"}
 STRING_KEYS = {"params"}  # the keys whose value is a name, not a number
+BOOL_KEYS = {"noise"}
 
 
 class SimConfigError(ValueError):
@@ -27,6 +27,8 @@ def check_section(params: Mapping[str, Any], keys, where: str) -> dict:
     out = {}
     for k in keys:
         v = params[k]
+        if k in BOOL_KEYS and not isinstance(v, bool):
+            raise SimConfigError(f"{where}.{k}={v!r}: expected true or false")
         if isinstance(v, str) and k not in STRING_KEYS:
             raise SimConfigError(f"{where}.{k}={v!r}: expected a number (YAML 1.1 reads a "
                                  "mantissa without a dot, like 5e-3, as a string: write 5.0e-3)")
@@ -47,8 +49,7 @@ def sim_config_path() -> pathlib.Path:
 def load_sim_config(path=None, overrides: Mapping[str, Any] | None = None) -> dict:
     """The plant_sim parameters of config/sim.yaml, checked, with overrides merged in."""
     path = path or sim_config_path()
-    with open(path, encoding="utf-8") as fh:
-        doc = yaml.safe_load(fh)
+    doc = load_yaml(path)
     try:
         p = dict(doc["plant_sim"]["ros__parameters"])
     except (KeyError, TypeError):

@@ -73,6 +73,7 @@ def parse_sets(items) -> tuple:
     """
     import yaml
     from twip_control.cores.config import NODES
+    from twip_msgs_py.units import out_of_range
     design, control, sim = {}, {}, {}
     for item in items or ():
         key, sep, raw = item.partition("=")
@@ -81,6 +82,13 @@ def parse_sets(items) -> tuple:
             raise ValueError(f"--set {item!r}: expected FILE_SECTION.KEY=VALUE, e.g. "
                              "design.velocity.kp=0.2")
         value = yaml.safe_load(raw)
+        if parts[0] == "plant_sim" and parts[1:] in (["params"], ["balance_point_deg"]):
+            flag = "--params" if parts[1] == "params" else "--balance-point"
+            raise ValueError(f"--set {item!r}: the run's {parts[1]} is set by {flag} (the "
+                             "scenario's own otherwise), not by --set")
+        bad = out_of_range(".".join(parts), value)
+        if bad:  # the node declaring this key would refuse it too (twip_msgs_py.units)
+            raise ValueError(f"--set {item!r}: {bad}")
         if parts[0] == "design":
             tgt, path = design, parts[1:]
         elif parts[0] == "plant_sim":

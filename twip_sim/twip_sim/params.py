@@ -17,6 +17,8 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
+from twip_msgs_py.config_check import load_yaml
+
 DEFAULT_SET = "paper"
 
 
@@ -125,8 +127,7 @@ def validate(values: Mapping[str, Any], source: str = "plant parameters") -> dic
 
 def read_param_file(path: pathlib.Path) -> dict:
     """The raw ``plant:`` mapping of a ROS 2 parameter file (``/**`` or any node-name key)."""
-    with open(path, encoding="utf-8") as fh:
-        doc = yaml.safe_load(fh)
+    doc = load_yaml(path)
     if not isinstance(doc, dict) or not doc:
         raise ValueError(f"{path}: not a ROS 2 parameter file (expected '/**: ros__parameters:')")
     for node_key, body in doc.items():

@@ -29,7 +29,7 @@ class BalanceLoop:
                     batch: int | None = None) -> "BalanceLoop":
         """params: the ``balance`` section of config/control.yaml; controller: a DiscreteLTI
         (default: the delivered one from config/design.yaml)."""
-        w = "balance"
+        w = "cascade.balance"
         check_keys(params, KEYS, where=w)
         if controller is None:
             from twip_control.design.delivered import balance_controller

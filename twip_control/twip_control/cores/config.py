@@ -11,7 +11,7 @@ import copy
 import pathlib
 from typing import Any, Mapping
 
-import yaml
+from twip_msgs_py.config_check import load_yaml
 
 from ._util import ParamError
 
@@ -26,8 +26,7 @@ def default_path() -> pathlib.Path:
 
 def read_param_file(path) -> dict:
     """{node_key: ros__parameters} of a ROS 2 parameter file."""
-    with open(path, encoding="utf-8") as fh:
-        doc = yaml.safe_load(fh)
+    doc = load_yaml(path)
     if not isinstance(doc, dict):
         raise ParamError(f"{path}: not a ROS 2 parameter file")
     out = {}

@@ -40,7 +40,7 @@ class GotoPlanner:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], dt: float) -> "GotoPlanner":
-        w = "goto"
+        w = "handrail_intent.intent.goto"
         check_keys(params, KEYS, where=w)
         return cls(*(number(params, k, w, 0, lo_open=True) for k in KEYS), dt=dt)
 

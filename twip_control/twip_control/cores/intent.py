@@ -83,7 +83,7 @@ class IntentCore:
     def from_params(cls, params: Mapping[str, Any], dt: Optional[float] = None) -> "IntentCore":
         """params: the ``intent`` section of config/control.yaml (``goto`` a sub-section);
         dt: the control period (default: design.rate_hz of config/design.yaml)."""
-        w = "intent"
+        w = "handrail_intent.intent"
         if dt is None:
             from twip_control.design.config import read_design_tree
             dt = 1.0 / float(read_design_tree()["rate_hz"])

@@ -37,7 +37,7 @@ class Odometry:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], batch: int | None = None) -> "Odometry":
-        w = "odometry"
+        w = "cascade.odometry"
         check_keys(params, KEYS, where=w)
         return cls(number(params, "wheel_radius_m", w, 0, lo_open=True),
                    number(params, "track_width_m", w, 0, lo_open=True), batch)

@@ -50,7 +50,7 @@ class PositionLoop:
     @classmethod
     def from_params(cls, params: Mapping[str, Any], kp: float, dt: float,
                     batch: int | None = None) -> "PositionLoop":
-        w = "position"
+        w = "cascade.position"
         check_keys(params, KEYS, where=w)
         return cls(kp, dt, number(params, "speed_limit_mps", w, 0, lo_open=True),
                    number(params, "walk_speed_limit_mps", w, 0, lo_open=True),

@@ -52,7 +52,7 @@ class VelocityLoop:
     def from_params(cls, params: Mapping[str, Any], kp: float, ki: float, dt: float,
                     batch: int | None = None) -> "VelocityLoop":
         """params: ``velocity`` section of config/control.yaml; kp, ki of Eq. (15)."""
-        w = "velocity"
+        w = "cascade.velocity"
         check_keys(params, KEYS, where=w)
         lim = math.radians(number(params, "psi_ref_limit_deg", w, 0, 90, lo_open=True))
         tt = number(params, "tracking_time_s", w, 0)

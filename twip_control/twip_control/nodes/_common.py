@@ -1,13 +1,16 @@
 """What the controller nodes share: their config trees, the design tree, join diagnostics."""
 from __future__ import annotations
 
-from twip_msgs_py.node_tools import declare_tree
+from twip_msgs_py.node_tools import ConfigError, declare_tree
 
 
 def control_section(node_name: str) -> dict:
     """The node's section of config/control.yaml (with ``/**`` merged in), without devices."""
     from twip_control.cores.config import load_control_config
-    sec = dict(load_control_config()[node_name])
+    try:
+        sec = dict(load_control_config()[node_name])
+    except ValueError as e:  # the file's error names file and key: the node exits 2 with it
+        raise ConfigError(f"{node_name}: {e}") from None
     sec.pop("devices", None)
     return sec
 

@@ -29,6 +29,9 @@ class HandrailIntent(ShellNode):
     def __init__(self):
         super().__init__("handrail_intent")
         params = declare_tree(self, control_section("handrail_intent"), "", "handrail_intent")
+        missing = sorted({"intent", "force_timeout_s"} - set(params))
+        if missing:
+            raise ConfigError(f"handrail_intent: missing key(s) {missing} in config/control.yaml")
         self.core = build_core(self.get_name(), IntentCore.from_params, params["intent"], self.dt)
         self.force_timeout = float(params["force_timeout_s"])
         if not self.force_timeout > 0.0:
