@@ -35,3 +35,10 @@ plant_sim:
     min_subscribers: 1
     record_path: ""
     wait_for: "imu_driver,encoder_driver,force_driver,handrail_intent,cascade,steering,mixer,safety_supervisor"
+    command_timeout_s: 0.1   # sim s: the MCU watchdog re-applies the last motor command only
+                             # while it is younger than this, then 0 V (issue 6: 100 ms)
+    faults: ""               # fault injection (twip_sim.faults): JSON list or a .json/.yaml path
+cascade:
+  ros__parameters:
+    encoder_timeout_s: 0.05  # wall s: an IMU sample whose wheel angles are not in by then runs
+                             # on the speed carried on by the pitch (stale encoders: a stop)

@@ -264,3 +264,17 @@ def test_a_config_file_that_is_not_yaml_names_file_and_line(tmp_path, monkeypatc
     rc, err = _run(["sim", "--scenario", "balance"], capsys)
     assert rc == 2 and f"{cfg / 'control.yaml'}: line " in err and "not valid YAML" in err, err
     assert "Traceback" not in err
+
+
+def test_bag_commands_take_a_run_folder_and_name_a_file_that_is_no_bag(tmp_path, capsys):
+    from twip_bringup import cli_types as T
+    run = tmp_path / "run1"
+    (run / "bag").mkdir(parents=True)
+    (run / "record.npz").write_bytes(b"")
+    assert T.bag_path(str(run)) == str(run / "bag")  # what `twip launch --record` writes
+    assert T.bag_path(str(run / "bag")) == str(run / "bag")
+    junk = tmp_path / "notes.txt"
+    junk.write_text("# not a bag\n")
+    for argv in (["bag", "info", junk], ["replay", junk], ["analyze", junk]):
+        rc, err = _run(argv, capsys)
+        assert rc in (1, 2) and f"{junk}: not an MCAP file" in err, (argv, err)

@@ -104,6 +104,10 @@ def test_config_nodes_yaml_declares_only_parameters_the_nodes_know():
     from twip_sim.nodes.plant_sim import SPECS
     plant_keys = {s.name for s in SPECS}
     assert set(doc["plant_sim"]["ros__parameters"]) <= plant_keys
+    from twip_control.nodes import cascade
+    assert set(doc["cascade"]["ros__parameters"]) <= {s.name for s in cascade.SPECS}
+    assert set(doc) == {"/**", "imu_driver", "encoder_driver", "force_driver", "plant_sim",
+                        "cascade"}
     from twip_msgs_py.node_tools import COMMON_PARAMS
     assert set(doc["/**"]["ros__parameters"]) == {s.name for s in COMMON_PARAMS}
 

@@ -200,6 +200,17 @@ def existing_path(text: str) -> str:
     return text
 
 
+def bag_path(text: str) -> str:
+    """A bag: its folder, its .mcap file, or the run folder of `twip launch --record DIR` /
+    `make demo` (which holds the bag in DIR/bag)."""
+    text = existing_path(text)
+    p = pathlib.Path(text).expanduser()
+    if p.is_dir() and not any(p.glob("*.mcap")) and not (p / "metadata.yaml").exists() \
+            and (p / "bag").is_dir():
+        return str(p / "bag")
+    return text
+
+
 def prepare_outputs(args: argparse.Namespace, prog: str, log=None) -> list:
     """Create the missing folders of the parsed OutputPath values and say so; the created
     folders in order. Called once by cli.main after parsing, before the command runs."""

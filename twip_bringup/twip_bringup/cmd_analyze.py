@@ -506,7 +506,7 @@ def plot_stems(bags) -> dict:
 def add_parser(sub):
     from twip_bringup import cli_types as T
     p = sub.add_parser("analyze", help="Table 2 metrics and plots of recorded bags")
-    p.add_argument("bags", nargs="*", metavar="BAG", type=T.existing_path,
+    p.add_argument("bags", nargs="*", metavar="BAG", type=T.bag_path,
                    help="bag folders or .mcap files")
     p.add_argument("--live", action="store_true",
                    help="analyze the running graph instead: listen until Ctrl-C (or --samples)")

@@ -5,15 +5,16 @@ import sys
 
 
 def add_parser(sub):
-    from twip_bringup.cli_types import existing_path
+    from twip_bringup.cli_types import bag_path
     p = sub.add_parser("bag", help="inspect or repair a recorded bag (rosbag2 MCAP)")
     bsub = p.add_subparsers(dest="bag_command", metavar="ACTION", required=True)
     i = bsub.add_parser("info", help="topics, message counts, duration, attachments")
-    i.add_argument("bag", type=existing_path, help="bag folder or .mcap file")
+    i.add_argument("bag", type=bag_path, help="bag folder, .mcap file or twip run folder")
     r = bsub.add_parser("reindex", help="rewrite a truncated MCAP (killed recorder) into a "
                                         "complete one and refresh metadata.yaml (refused while "
                                         "its recorder runs)")
-    r.add_argument("bag", nargs="+", type=existing_path, help="bag folder(s) or .mcap file(s)")
+    r.add_argument("bag", nargs="+", type=bag_path,
+                   help="bag folder(s), .mcap file(s) or twip run folder(s)")
     r.add_argument("--force", action="store_true", help="rewrite even a complete file")
     p.set_defaults(func=run)
 

@@ -52,7 +52,8 @@ def add_parser(sub):
                    help="length of the realtime graph run for latency and missed deadlines "
                         "(default 30; the issue's figure is a 10-minute run: 600)")
     p.add_argument("--soak", action="store_true",
-                   help="also run the realtime walk-assist soak with random handrail forces")
+                   help="run the realtime walk-assist soak with random handrail forces "
+                        "(alone, unless --only names parts to run with it)")
     p.add_argument("--soak-minutes", type=T.float_in(0.0, REALTIME_MAX_S / 60.0, lo_open=True),
                    default=30.0, metavar="M",
                    help="soak length in minutes, > 0 (default 30, the issue's figure)")

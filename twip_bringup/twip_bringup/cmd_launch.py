@@ -27,7 +27,9 @@ DURATION_MAX_S = 1e7  # plant_sim's duration_s parameter range (twip_sim.nodes.p
 
 def add_parser(sub):
     p = sub.add_parser("launch", help="run the node graph through a scenario (lockstep/realtime)")
-    p.add_argument("--scenario", choices=L.SCENARIOS, default="walk_assist")
+    p.add_argument("--scenario", choices=L.SCENARIOS, default="walk_assist",
+                   help="what plant_sim runs (default walk_assist; interactive: hands from "
+                        "`twip teleop` or /sim/hands/*, realtime unless --mode says otherwise)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default=None,
                    help="lockstep (default; deterministic, as fast as the graph computes) or "
                         "realtime (wall-clock paced; the default for interactive)")

@@ -49,7 +49,7 @@ def schedule(times_ns, rate: float) -> list:
 def add_parser(sub):
     from twip_bringup import cli_types as T
     p = sub.add_parser("replay", help="republish recorded topics with their original timing")
-    p.add_argument("bag", type=T.existing_path, help="bag folder or .mcap file")
+    p.add_argument("bag", type=T.bag_path, help="bag folder, .mcap file or twip run folder")
     p.add_argument("--topics", nargs="+", metavar="TOPIC",
                    help="contract keys (hands_left) or topic names; default: every topic")
     p.add_argument("--rate", type=T.positive_float, default=1.0,

@@ -17,14 +17,16 @@ def add_parser(sub):
     from twip_bringup import cli_types as T
     p = sub.add_parser("sweep", help="robustness sweep over the 1331-plant grid (vectorized)",
                        description=__doc__.split("\n\n")[0])
-    p.add_argument("--params", default="paper")
+    p.add_argument("--params", default="paper",
+                   help="plant parameter set around which the grid is built: the NAME of a "
+                        "config/plant_NAME.yaml (default paper)")
     p.add_argument("--balance-points", type=T.balance_point_deg, nargs="+", default=[0.0, 1.0],
                    metavar="DEG", help="balance points, deg, inside the fall angle, distinct")
     p.add_argument("--seeds", type=T.seed, nargs="+", default=[0], metavar="N",
                    help=f"sensor-noise seeds, 0..{T.SEED_MAX}, distinct")
     p.add_argument("--limit", type=T.positive_int, default=None, metavar="N",
                    help="first N >= 1 plants only (quick look)")
-    p.add_argument("--no-noise", action="store_true")
+    p.add_argument("--no-noise", action="store_true", help="sensor noise and bias off")
     p.add_argument("--hist", type=T.optional_image_file, default="sweep_hist.png",
                    metavar="FILE", help="histogram PNG (default sweep_hist.png; '' for none; "
                                         "a missing folder is created)")
@@ -32,7 +34,8 @@ def add_parser(sub):
                    help="parameter override as in `twip sim --set`")
     p.add_argument("--paper-outer-loops", action="store_true",
                    help="the paper's printed C_v (Eq. 15), C_p (Eq. 19) instead of the delivered")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (docs/simulation.md) instead of the table")
     p.set_defaults(func=run)
 
 

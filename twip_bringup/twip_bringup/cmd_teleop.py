@@ -113,9 +113,10 @@ def add_parser(sub):
     p.add_argument("--rate", type=T.float_in(0.5, 1000.0), default=20.0,
                    help="publish rate, Hz, in [0.5, 1000] (default 20)")
     p.add_argument("--step", type=T.positive_float, default=1.0,
-                   help="force change per key press, N, > 0")
+                   help="force change per key press, N, > 0 (default 1)")
     p.add_argument("--max-force", type=T.positive_float, default=40.0,
-                   help="limit per grip, N, > 0 and within the contract's force limit")
+                   help="limit per grip, N, > 0 and within the contract's force limit "
+                        "(default 40)")
     p.add_argument("--sim-time", action="store_true",
                    help="stamp with the graph's /clock (use_sim_time) instead of wall time")
     p.set_defaults(func=run)

@@ -109,10 +109,10 @@ def is_complete(path) -> bool:
         struct.unpack("<Q", tail[1:9])[0] == 20
 
 
-def _scan(data: bytes):
+def _scan(data: bytes, path=""):
     """The intact records of the data section, in file order, and the offset where they end."""
     if not data.startswith(MAGIC):
-        raise ValueError(f"not an MCAP file (magic {data[:8]!r})")
+        raise ValueError(f"{path}: not an MCAP file (magic {data[:8]!r})")
     pos, out = len(MAGIC), []
     while pos + 9 <= len(data):
         op = data[pos]
@@ -166,7 +166,7 @@ def _reindex(bag, path: pathlib.Path, force: bool) -> ReindexReport:
         return ReindexReport(path, True, stats.message_count if stats else 0, 0, {})
 
     data = path.read_bytes()
-    records, end = _scan(data)
+    records, end = _scan(data, path)
     old_meta: Optional[dict] = None
     if bag_dir is not None:
         try:

@@ -23,12 +23,15 @@ from twip_msgs_py.node_tools import (ParamSpec, ShellNode, Stage, build_core, de
                                      run_node)
 
 
+SPECS = [  # the shell's own parameters (config/nodes.yaml); the core's come from control.yaml
+    ParamSpec("encoder_timeout_s", 0.05, "wall s: an IMU sample whose wheel angles are not in "
+              "by then runs with the speed carried on by the pitch (stale encoders: controlled "
+              "stop)", lo=1e-3, hi=60.0)]
+
+
 class Cascade(ShellNode):
     def __init__(self):
-        super().__init__("cascade", [
-            ParamSpec("encoder_timeout_s", 0.05, "wall s: an IMU sample whose wheel angles are "
-                      "not in by then runs with the speed carried on by the pitch (stale "
-                      "encoders: controlled stop)", lo=1e-3, hi=60.0)])
+        super().__init__("cascade", SPECS)
         params = declare_tree(self, control_section("cascade"), "", "cascade")
         design = declare_design(self)
         self.core = build_core(self.get_name(), CascadeCore.from_params, params, design,
