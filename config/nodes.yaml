@@ -22,7 +22,7 @@ force_driver:
     backend: sim
 plant_sim:
   ros__parameters:
-    scenario: walk_assist    # walk_assist | position_hold | goto | interactive | balance | velocity
+    scenario: walk_assist    # walk_assist | position_hold | goto | interactive | balance | velocity | push
     mode: lockstep           # lockstep | realtime
     seed: 0
     duration_s: 0.0          # 0: the scenario's own length

@@ -29,10 +29,11 @@ RECORDER = ("twip_bringup", "recorder", "recorder", False)
 CONFIG_FILES = ("control.yaml", "design.yaml", "sim.yaml", "nodes.yaml")
 ARGUMENTS = {
     "scenario": ("walk_assist", "a twip_sim scenario (`twip sim --help`) or interactive"),
-    "mode": ("lockstep", "lockstep | realtime"),
+    "mode": ("", "lockstep | realtime ('' = realtime for interactive, else lockstep)"),
     "seed": ("0", "sensor-noise seed"),
     "duration_s": ("0.0", "run length in simulated s (0: the scenario's)"),
-    "record_dir": ("", "bag folder for the MCAP recorder ('' = no recording)"),
+    "record_dir": ("", "bag folder for the MCAP recorder ('' = no recording; it is the bag "
+                       "itself, where `twip launch --record DIR` writes DIR/bag)"),
 }
 
 
@@ -59,6 +60,9 @@ def _nodes(context):
     from launch_ros.actions import Node
 
     arg = {k: context.launch_configurations.get(k, v[0]) for k, v in ARGUMENTS.items()}
+    if not arg["mode"]:
+        from twip_bringup.launcher import default_mode
+        arg["mode"] = default_mode(arg["scenario"])
     over = scenario_parameters(arg["scenario"], arg["mode"], arg["seed"], arg["duration_s"],
                                arg["record_dir"])
     files = _config_files()

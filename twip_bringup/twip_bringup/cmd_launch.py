@@ -133,7 +133,7 @@ def run(args) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     if args.mode is None:  # a person at the keyboard needs real time
-        args.mode = "realtime" if args.scenario == "interactive" else "lockstep"
+        args.mode = L.default_mode(args.scenario)
     tmp = None
     if args.record:
         run_dir = pathlib.Path(args.record)

@@ -61,6 +61,11 @@ def scenario_names() -> tuple:
 
 
 SCENARIOS = scenario_names()
+
+
+def default_mode(scenario: str) -> str:
+    """realtime for the interactive scenario (a person at the keyboard), else lockstep."""
+    return "realtime" if scenario == INTERACTIVE else "lockstep"
 BACKENDS = ("sim", "emulated")  # emulated: twip_drivers.emulated_graph (docs/devices.md)
 
 
