@@ -24,6 +24,7 @@ from rclpy.node import Node
 from twip_msgs_py import contract
 from twip_msgs_py import convert as cv
 from twip_msgs_py.config_check import ConfigFileError
+from twip_msgs_py.config_comments import describe
 from twip_msgs_py.qos import qos_profile
 from twip_msgs_py.units import range_for
 
@@ -154,7 +155,8 @@ def unflatten(flat: dict) -> dict:
 def declare_tree(node: Node, tree: dict, prefix: str = "", description: str = "",
                  skip: Sequence[str] = ()) -> dict:
     """Declare every leaf of a config tree (its file value as the default, its type fixed,
-    a range from the unit suffix); returns the tree of the values the node got."""
+    a range from the unit suffix, the comment on its line in config/ as its description);
+    returns the tree of the values the node got."""
     specs = []
     for name, v in flatten(tree, prefix).items():
         if any(name.startswith(s) for s in skip) or isinstance(v, (list, tuple)) or v is None:
@@ -163,7 +165,8 @@ def declare_tree(node: Node, tree: dict, prefix: str = "", description: str = ""
         if lo is not None and not lo <= v <= hi:  # the file itself is out of range: refuse
             raise ConfigError(f"{node.get_name()}: config value {name}={v!r} is outside the "
                               f"range [{lo}, {hi}] of its unit")
-        specs.append(ParamSpec(name, v, f"{description} {name}".strip(), lo=lo, hi=hi))
+        text = describe(node.get_name(), name) or f"{description} {name}".strip()
+        specs.append(ParamSpec(name, v, text, lo=lo, hi=hi))
     vals = declare_params(node, specs)
     tree_out = unflatten(vals)
     return tree_out[prefix.rstrip(".")] if prefix else tree_out
