@@ -434,7 +434,7 @@ def run(seed=0, bp=1.0, noise=None, sim=None, plant=None, **kw):
             cas.velocity.v_f = None
             cas.balance.reset()
         cas._od = None
-        return CascadeOutput(u, 0.0, 0.0, 0.0, od.s, od.v)
+        return CascadeOutput(u, 0.0, 0.0, 0.0, od.s, od.v, od.v + cas.lever * od.pitch_rate)
 
     cas.step = step
     res = offline.run("position_hold", stack=(sc, st, bpv))
