@@ -41,4 +41,5 @@ plant_sim:
 cascade:
   ros__parameters:
     encoder_timeout_s: 0.05  # wall s: an IMU sample whose wheel angles are not in by then runs
-                             # on the speed carried on by the pitch (stale encoders: a stop)
+                             # with the speed carried on by the pitch (stale encoders:
+                             # controlled stop)

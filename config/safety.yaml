@@ -15,7 +15,7 @@ safety_supervisor:
       supervisor:
         fall_angle_deg: 25.0       # |pitch| beyond: fallen, motors off, latched (issue 6)
         engage_angle_deg: 5.0      # re-arm hysteresis: balance only once upright within this
-        engage_samples: 5          # ... for this many consecutive samples
+        engage_samples: 5          # consecutive samples within engage_angle_deg before balancing
         imu_max_age_periods: 3.0   # stale IMU: motors off (issue 6)
         encoder_max_age_periods: 3.0  # stale encoders: balance only, controlled stop
         force_max_age_periods: 3.0    # stale force sensors: hands off

@@ -267,14 +267,26 @@ def test_a_config_file_that_is_not_yaml_names_file_and_line(tmp_path, monkeypatc
 
 
 def test_bag_commands_take_a_run_folder_and_name_a_file_that_is_no_bag(tmp_path, capsys):
+    from rclpy.serialization import serialize_message
     from twip_bringup import cli_types as T
-    run = tmp_path / "run1"
-    (run / "bag").mkdir(parents=True)
-    (run / "record.npz").write_bytes(b"")
-    assert T.bag_path(str(run)) == str(run / "bag")  # what `twip launch --record` writes
+    from twip_bringup.bag.writer import BagWriter
+    from twip_msgs_py import contract
+    from twip_msgs_py import convert as cv
+    run = tmp_path / "run1"  # the layout of `twip launch --record run1`
+    t = contract.topic("imu")
+    with BagWriter(run / "bag") as w:
+        w.add_topic(t.name, t.msg_type, [])
+        for i in range(5):
+            w.write(t.name, serialize_message(cv.imu_to_msg(i * 25_000_000, (0.0, 0.0, 0.0, 1.0),
+                                                            (0.0, 0.0, 0.0))), i * 25_000_000)
+    (run / "run.npz").write_bytes(b"")
+    assert T.bag_path(str(run)) == str(run / "bag")
     assert T.bag_path(str(run / "bag")) == str(run / "bag")
+    rc = main(["bag", "info", str(run)])
+    out = capsys.readouterr().out
+    assert rc == 0 and str(run / "bag") in out and "/imu/data" in out, out
     junk = tmp_path / "notes.txt"
     junk.write_text("# not a bag\n")
     for argv in (["bag", "info", junk], ["replay", junk], ["analyze", junk]):
         rc, err = _run(argv, capsys)
-        assert rc in (1, 2) and f"{junk}: not an MCAP file" in err, (argv, err)
+        assert rc == 1 and f"{junk}: not an MCAP file" in err, (argv, rc, err)

@@ -316,8 +316,9 @@ def test_killed_controller_zero_voltage_within_100_ms_and_the_dead_node_is_named
                                              engaged=paused, mark=PAUSED)
     assert died is not None and died.name == victim and died.code == -signal.SIGKILL, died
     if shm_clean.find_tool() is not None:  # /dev/shm cleaned once after the killed node
-        said = f"[launcher] {victim} ended by a signal: fastdds shm clean removed"
-        assert sum(said in ln for ln in logs) == 1, logs[-5:]
+        said = [ln for ln in logs if ln.startswith("[launcher] ") and
+                "ended by a signal: fastdds shm clean removed" in ln]
+        assert len(said) == 1 and victim in said[0].split(" ended by")[0], logs[-5:]
     t, vl, vr = rec["t"], rec["v_left"], rec["v_right"]
     if victim == "mixer":
         fresh = rec["cmd_fresh"] > 0

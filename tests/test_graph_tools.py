@@ -97,8 +97,11 @@ def test_launch_file_starts_the_same_graph_and_imports_without_ros_launch():
             b["plant_sim"].pop("record_path")
             assert a == b, (sc, mode)
     # mode '' = twip launch's default: realtime for a person at the keyboard, else lockstep
-    assert mod.ARGUMENTS["mode"][0] == "" and "default_mode" in LAUNCH_FILE.read_text()
-    assert [L.default_mode(s) for s in ("interactive", "walk_assist")] == ["realtime", "lockstep"]
+    assert mod.ARGUMENTS["mode"][0] == ""
+    assert mod.launch_arguments({"scenario": "interactive"})["mode"] == "realtime"
+    assert mod.launch_arguments({})["mode"] == "lockstep"  # walk_assist
+    assert mod.launch_arguments({"scenario": "interactive", "mode": "lockstep"})["mode"] == \
+        "lockstep"
 
 
 def test_config_nodes_yaml_declares_only_parameters_the_nodes_know():

@@ -34,7 +34,7 @@ def test_comments_of_keys_continuations_and_quotes(tmp_path):
                  ("/**", "shared_s"): "shared by every node"}
     assert describe("node_a", "gain", tmp_path) == "the gain, 1/s (Eq. 15) (x.yaml)"
     assert describe("node_b", "shared_s", tmp_path) == "shared by every node (x.yaml)"
-    assert describe("node_b", "group.limit_v", tmp_path) == "|V| <= 5 V (x.yaml)"  # only one
+    assert describe("node_b", "group.limit_v", tmp_path) is None  # node_a's key, not node_b's
     assert describe("node_a", "plain", tmp_path) is None
 
 
@@ -70,3 +70,18 @@ def test_a_running_node_describes_its_parameters_with_the_config_comment():
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             pytest.fail("mixer did not stop on SIGINT")
+
+
+@pytest.mark.parametrize("node,name,words", [
+    ("cascade", "velocity.psi_ref_limit_deg", "|psi_ref| <= 3 deg, Section 4.1 (control.yaml)"),
+    ("cascade", "encoder_timeout_s", "stale encoders"),  # nodes.yaml, a shell parameter
+    ("safety_supervisor", "safety.supervisor.engage_samples", "consecutive samples"),
+    ("plant_sim", "imu.output_rate_hz", "fusion output data rate (NDOF mode) (sim.yaml)"),
+    ("cascade", "design.rate_hz", "(design.yaml)"),
+    ("imu_driver", "devices.imu.pitch_offset_deg", "mounting offset"),  # from /**
+    ("mixer", "max_age", "stale (4 periods) (nodes.yaml)"),
+])
+def test_real_config_keys_get_their_own_line_s_comment(node, name, words):
+    got = describe(node, name)
+    assert got is not None and words in got, got
+    assert describe("encoder_driver", "devices.imu.nothing") is None

@@ -47,6 +47,15 @@ def scenario_parameters(scenario, mode, seed, duration_s, record_dir=""):
     return over
 
 
+def launch_arguments(given) -> dict:
+    """The launch arguments with their defaults; mode '' becomes twip launch's default for the
+    scenario (realtime for interactive, else lockstep)."""
+    from twip_bringup.launcher import default_mode
+    arg = {k: given.get(k, v[0]) for k, v in ARGUMENTS.items()}
+    arg["mode"] = arg["mode"] or default_mode(arg["scenario"])
+    return arg
+
+
 def _config_files():
     from twip_msgs_py.paths import config_dir
     d = config_dir()
@@ -59,10 +68,7 @@ def _nodes(context):
     from launch.events import Shutdown
     from launch_ros.actions import Node
 
-    arg = {k: context.launch_configurations.get(k, v[0]) for k, v in ARGUMENTS.items()}
-    if not arg["mode"]:
-        from twip_bringup.launcher import default_mode
-        arg["mode"] = default_mode(arg["scenario"])
+    arg = launch_arguments(context.launch_configurations)
     over = scenario_parameters(arg["scenario"], arg["mode"], arg["seed"], arg["duration_s"],
                                arg["record_dir"])
     files = _config_files()

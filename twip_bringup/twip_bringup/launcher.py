@@ -339,13 +339,14 @@ class Graph:
         for th in self._threads:
             th.join(timeout=1.0)
         codes = {n: p.poll() for n, p in self.procs.items()}
+        # ended by a signal (SIGALRM of a hung teardown too): its segment may be left behind
+        killed = sorted(n for n, c in codes.items() if c is not None and c < 0)
         for n, c in codes.items():
             if c != 0 and clean_exit(c):
                 from twip_msgs_py.node_tools import TEARDOWN_ALARM_S
                 self.log(f"[launcher] {n}: its DDS teardown hung and its "
                          f"{TEARDOWN_ALARM_S:g} s alarm ended it; counted as exit 0")
                 codes[n] = 0
-        killed = sorted(n for n, c in codes.items() if c is not None and c < 0)
         if killed and not self._shm_cleaned:
             self._shm_cleaned = True
             self._clean_shm(killed)

@@ -33,8 +33,11 @@ def find_tool() -> Optional[pathlib.Path]:
     """The Fast DDS CLI script (fastdds.py), or None when this install has none."""
     candidates = [pathlib.Path(sys.prefix) / _TOOL]
     on_path = shutil.which("fastdds")
-    if on_path:
-        candidates.append(pathlib.Path(on_path).resolve().parent.parent / _TOOL)
+    if on_path:  # a wrapper script in <prefix>/bin, or a symlink to the script itself
+        p = pathlib.Path(on_path)
+        candidates += [p.parent.parent / _TOOL, p.resolve().parent.parent / _TOOL]
+        if p.resolve().name == _TOOL.name:
+            candidates.append(p.resolve())
     return next((c for c in candidates if c.is_file()), None)
 
 

@@ -23,9 +23,9 @@ def load_yaml(path) -> Any:
             return yaml.safe_load(fh)
         except yaml.YAMLError as e:
             mark = getattr(e, "problem_mark", None)
-            where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            where = f": line {mark.line + 1}, column {mark.column + 1}" if mark else ""
             what = getattr(e, "problem", None) or str(e).splitlines()[0]
-            raise ConfigFileError(f"{path}:{where}: not valid YAML: {what}") from None
+            raise ConfigFileError(f"{path}{where}: not valid YAML: {what}") from None
 
 
 def check_keys(params: Mapping[str, Any], required: Iterable[str], optional: Iterable[str] = (),

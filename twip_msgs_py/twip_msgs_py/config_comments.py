@@ -79,13 +79,11 @@ def _index(config_dir: str) -> dict:
 
 def describe(node_name: str, name: str, config_dir=None) -> str | None:
     """The comment of parameter ``name`` of node ``node_name``, with its file: from the node's
-    own section, else ``/**``, else the only section that has the key; None if none has it."""
+    own section, else ``/**``; None if neither has it (another node's comment on a key of the
+    same name may mean something else)."""
     if config_dir is None:
         from twip_msgs_py.paths import config_dir as find
         config_dir = find()
     idx = _index(str(config_dir))
     hit = idx.get((node_name, name)) or idx.get(("/**", name))
-    if hit is None:
-        others = [v for (s, k), v in idx.items() if k == name]
-        hit = others[0] if len(others) == 1 else None
     return None if hit is None else f"{hit[0]} ({hit[1]})"

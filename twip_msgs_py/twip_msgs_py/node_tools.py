@@ -85,12 +85,23 @@ class ParamSpec:
         return d
 
 
+def _file_description(node_name: str, name: str) -> Optional[str]:
+    try:
+        return describe(node_name, name)
+    except OSError:  # no config/ folder: the spec's own text
+        return None
+
+
 def declare_params(node: Node, specs: Sequence[ParamSpec]) -> dict:
     """Declare every parameter with its descriptor; refuse invalid values, naming the key.
+    A parameter whose key carries a comment in config/ is described by that comment.
 
     Returns {name: value}. Later ``set_parameters`` calls go through the same checks and are
     refused with the reason (read-only parameters are refused by rclpy itself).
     """
+    # the comment on the key's line in config/ is its description, where the files have it
+    specs = [dataclasses.replace(s, description=d) if d else s
+             for s in specs for d in (_file_description(node.get_name(), s.name),)]
     by_name = {s.name: s for s in specs}
     values = {}
     for s in specs:
@@ -165,8 +176,7 @@ def declare_tree(node: Node, tree: dict, prefix: str = "", description: str = ""
         if lo is not None and not lo <= v <= hi:  # the file itself is out of range: refuse
             raise ConfigError(f"{node.get_name()}: config value {name}={v!r} is outside the "
                               f"range [{lo}, {hi}] of its unit")
-        text = describe(node.get_name(), name) or f"{description} {name}".strip()
-        specs.append(ParamSpec(name, v, text, lo=lo, hi=hi))
+        specs.append(ParamSpec(name, v, f"{description} {name}".strip(), lo=lo, hi=hi))
     vals = declare_params(node, specs)
     tree_out = unflatten(vals)
     return tree_out[prefix.rstrip(".")] if prefix else tree_out
@@ -432,7 +442,9 @@ def build_core(node_name: str, fn: Callable, *args, **kw):
     try:
         return fn(*args, **kw)
     except (ValueError, TypeError, KeyError) as e:
-        raise ConfigError(f"{node_name}: {e}") from None
+        text = str(e)  # the cores' errors name the full key, which starts with the node's name
+        raise ConfigError(text if text.startswith(f"{node_name}.") or
+                          text.startswith(f"{node_name}:") else f"{node_name}: {text}") from None
 
 
 def make_executor():

@@ -83,7 +83,7 @@ def parse_sets(items) -> tuple:
                              "design.velocity.kp=0.2")
         value = yaml.safe_load(raw)
         if parts[0] == "plant_sim" and parts[1:] in (["params"], ["balance_point_deg"]):
-            flag = "--params" if parts[1] == "params" else "--balance-point"
+            flag = "--params" if parts[1] == "params" else "--balance-point (sweep: --balance-points)"
             raise ValueError(f"--set {item!r}: the run's {parts[1]} is set by {flag} (the "
                              "scenario's own otherwise), not by --set")
         bad = out_of_range(".".join(parts), value)
