@@ -77,3 +77,19 @@ def test_paper_figure_from_the_bag(graph_run, tmp_path):
     for k in ("v_left", "v_right", "psi_ref", "v_ref", "w"):  # the same numbers, through DDS
         assert np.array_equal(rec[k], run_rec[k]), k
     assert np.isfinite(rec["v_psi"]).all() and np.isfinite(rec["torque"]).all()
+
+
+def test_walk_assist_bag_gives_the_live_summary_s_walk_figures(tmp_path):
+    """`twip analyze` of a walk_assist bag reports the scenario's own figures (speed, turn,
+    stop, roll-back, hold) equal to those of the run's record (what `twip launch` prints)."""
+    from twip_bringup.cmd_analyze import FIGURE_KEYS
+    res = launcher.run_graph("walk_assist", "lockstep", seed=0, run_dir=tmp_path,
+                             record_bag=True, log=lambda s: None)
+    live = launcher.record_metrics(tmp_path / "run")
+    got = analyze(load_run(res.bag))["metrics"]
+    keys = [k for k in FIGURE_KEYS if k in live]
+    assert {"steady_speed_mps", "turn_rate_dps", "stop_distance_m", "release_rollback_m",
+            "hold_speed_mps"} <= set(keys)
+    for k in keys:
+        assert got[k] == pytest.approx(live[k], rel=1e-6, abs=1e-6), k
+    assert 0.36 <= got["steady_speed_mps"] <= 0.44 and got["stop_distance_m"] < 0.5

@@ -345,16 +345,52 @@ def collect_live(stop_after_samples=None, quiet_s=0.3) -> dict:
 
 
 def analyze(run: dict) -> dict:
-    """The ``twip sim --json``-shaped result of one run (metrics by twip_sim.metrics)."""
+    """The ``twip sim --json``-shaped result of one run (metrics by twip_sim.metrics, plus the
+    scenario's own figures when the run is a known scenario recorded from its start)."""
     from twip_sim.metrics import table2
     bp = run["balance_point_deg"]
+    metrics = table2(run["t"], run["psi"], run["position"],
+                     psi_target=None if bp is None else math.radians(bp))
+    metrics.update(scenario_figures(run))
     return {"bag": run["bag"], "source": run["source"], "scenario": run["scenario"],
             "balance_point_deg": bp, "psi_target_from": run["psi_target_from"],
             "samples": int(len(run["t"])), "duration_s": float(run["t"][-1]),
             "stamp_first_s": run["t0_stamp"], "stamp_last_s": run["t_last_stamp"],
-            "rejected": dict(run.get("rejected", {})),
-            "metrics": table2(run["t"], run["psi"], run["position"],
-                              psi_target=None if bp is None else math.radians(bp))}
+            "rejected": dict(run.get("rejected", {})), "metrics": metrics}
+
+
+FIGURE_KEYS = ("steady_speed_mps", "turn_rate_dps", "stop_distance_m", "release_rollback_m",
+               "hold_drift_m", "hold_speed_mps", "final_error_m", "final_heading_error_deg",
+               "max_final_error_m", "max_final_heading_error_deg", "drift_accel_mps2")
+
+
+def scenario_figures(run: dict) -> dict:
+    """The scenario's own figures (walk speed, turn rate, stop distance, go-to error, ...:
+    twip_sim.offline.scenario_figures, what `twip sim --json` and the live summary of `twip
+    launch` give) of a bag of a known scenario whose first sample is the run's sample 0 (the
+    scenario's time windows are in sim time from there); {} otherwise."""
+    from twip_sim import offline
+    from twip_sim import scenarios as SC
+    if run["scenario"] not in SC.SCENARIOS or abs(run["t0_stamp"]) > 1e-9 or len(run["t"]) < 2:
+        return {}
+    sc = SC.get(run["scenario"])
+    rec = figure_record(run)
+    t_end = float(rec["t"][-1])
+    windows = {k: tuple(v) for k, v in sc.windows.items() if v[0] < t_end}
+    if "final" in sc.windows and "final" not in windows:
+        windows["final"] = (t_end, t_end)
+    res = offline.Result(sc.name, "bag", 0, run["balance_point_deg"] or 0.0,
+                         float(rec["t"][1] - rec["t"][0]), rec, 0.0, windows)
+    figs = offline.scenario_figures(res)
+    return {k: figs[k] for k in FIGURE_KEYS if k in figs}
+
+
+def _figures_line(metrics: dict) -> str:
+    got = [(k, metrics[k]) for k in FIGURE_KEYS if k in metrics]
+    if not got:
+        return ""
+    return "\n  scenario: " + ", ".join(
+        f"{k} {'n/a' if v is None or v != v else f'{v:.4g}'}" for k, v in got)
 
 
 def csv_row(res: dict) -> dict:
@@ -581,6 +617,7 @@ def run(args) -> int:
                   f"  MAE {_fmt(p['mae_deg'], 'deg')}  RMSE {_fmt(p['rmse_deg'], 'deg')}"
                   f"\n  P:   overshoot {_fmt(q['overshoot_mm'], 'mm')}  MAE "
                   f"{_fmt(q['mae_mm'], 'mm')}  RMSE {_fmt(q['rmse_mm'], 'mm')}"
+                  + _figures_line(res["metrics"])
                   + (f"\n  rejected: {res['rejected']}" if res["rejected"] else "")
                   + (f"\n  plot: {res['plot']}" if "plot" in res else "")
                   + (f"\n  paper figure: {res['plot_paper']}" if "plot_paper" in res else ""))
