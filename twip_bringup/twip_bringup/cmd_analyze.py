@@ -400,6 +400,8 @@ def csv_row(res: dict) -> dict:
         row[f"psi.{k}"] = res["metrics"]["psi"][k]
     for k in POS_KEYS:
         row[f"position.{k}"] = res["metrics"]["position"][k]
+    for k in FIGURE_KEYS:  # every column in every row: bags of different scenarios mix
+        row[k] = res["metrics"].get(k)
     row["rejected"] = sum(res.get("rejected", {}).values())
     return row
 
