@@ -79,6 +79,8 @@ handrail_intent:
       walk_reference_force_n: 15.0   # Section 5: "about 0.4 m/s when F is about 15 N"
       walk_reference_speed_mps: 0.4
       walk_speed_limit_mps: 0.5    # walk mode speed limit
+      walk_backward_limit_mps: 0.2 # walking backwards (pulling the handrail): at most this fast;
+                                   # = safety walk_limits v_max_backward
       turn_reference_torque_nm: 0.5  # Section 5: "about 15 deg/s when T is about 0.5 Nm"
       turn_reference_rate_dps: 15.0
       max_turn_rate_dps: 30.0

@@ -47,6 +47,13 @@ def test_intent_mapping_meets_the_papers_stated_behaviour():
     assert c.v_ff == 0.5  # walk speed limit
     c = hold(1.0, 1.0)
     assert c == (0.0, 0.0, 0.0, 0.0)  # below threshold, |T| in the dead band
+    c = hold(-20.0, -20.0)  # pulling the handrail: walking backwards, at most 0.2 m/s
+    back = CC.load_control_config()["handrail_intent"]["intent"]["walk_backward_limit_mps"]
+    assert back == 0.2 and c.v_ff == -back
+    batch = CC.build_intent(CC.load_control_config())
+    for _ in range(80):
+        cb = batch.step(np.array([-20.0, 20.0]), np.array([-20.0, 20.0]))
+    assert cb.v_ff.tolist() == [-back, 0.5]
 
 
 def test_intent_walk_commands_are_slew_limited_both_ways():

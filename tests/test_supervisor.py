@@ -282,3 +282,54 @@ def test_output_as_flat_dict_for_diagnostics():
     assert d["state"] == "armed" and d["stop_category"] == -1
     assert d["transitions"] == "idle->armed: arm request"
     assert all(isinstance(v, (str, int, float, bool)) for v in d.values())
+
+
+def test_an_armed_robot_past_the_fall_angle_is_fallen_and_latched():
+    # auto_arm (simulation) drives the robot before it engages: a fall then must latch too
+    r = Rig(fall_angle_deg=25.0)
+    r.step(arm_request=True, pitch=10 * DEG)  # armed, not yet upright enough to engage
+    assert r.sup.state is State.ARMED
+    out = r.step(pitch=26 * DEG)
+    assert out.state is State.FALLEN and not out.motors_enabled and "while armed" in out.reason
+    assert r.steps(20, pitch=0.0, arm_request=True).state is State.FALLEN
+
+
+def test_fall_boundary_is_strictly_beyond_the_angle():
+    r = Rig(fall_angle_deg=25.0)
+    r.to(State.BALANCING)
+    assert r.step(pitch=25 * DEG).state is State.BALANCING
+    assert r.step(pitch=25.001 * DEG).state is State.FALLEN
+
+
+def test_reset_from_fallen_is_refused_while_the_estop_is_asserted():
+    r = Rig()
+    r.to(State.BALANCING)
+    r.step(pitch=40 * DEG)
+    out = r.step(reset_request=True, estop=True)
+    assert out.state is State.FALLEN and "e-stop still asserted" in out.refused
+    assert r.step(reset_request=True).state is State.IDLE
+
+
+def test_engaging_needs_fresh_encoders():
+    r = Rig(engage_samples=5)
+    r.step(arm_request=True)
+    out = r.steps(20, encoder_age=1.0)  # upright, IMU fresh, encoders stale
+    assert out.state is State.ARMED and not out.motors_enabled
+    assert r.steps(5).state is State.BALANCING
+
+
+@pytest.mark.parametrize("key,value,needle", [
+    ("fall_angle_deg", 60.0, "must be <= 45"),
+    ("engage_angle_deg", 20.0, "must be <= 10"),
+    ("imu_max_age_periods", 1e6, "must be <= 4"),  # 0.1 s at 40 Hz
+    ("encoder_max_age_periods", 1e9, "must be <= 10"),
+    ("hands_off_samples", 10**6, "must be <= 20"),
+])
+def test_thresholds_beyond_what_protects_are_refused(key, value, needle):
+    with pytest.raises(ParamError, match=f"{key}={value!r}: {needle}"):
+        SupervisorParams(control_period=T, **{key: value})
+
+
+def test_engage_angle_must_be_below_the_fall_angle():
+    with pytest.raises(ParamError, match="engage_angle_deg=9.0: must be below fall_angle_deg"):
+        SupervisorParams(control_period=T, fall_angle_deg=8.0, engage_angle_deg=9.0)

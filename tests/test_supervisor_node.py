@@ -189,6 +189,17 @@ def test_estop_topic_and_service_controlled_stop_reset_refused_while_asserted(op
     assert op.call("release_estop").success
     op.call("reset")
     assert op.run(1)[0]["state"] == "holding"
+    # a press shorter than a sample: asserted and released before the next sample is decided
+    op.estop(True)
+    op.estop(False)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.3:  # both messages reach the supervisor meanwhile
+        op.spin()
+    s = op.run(1)[0]
+    assert s["state"] == "protective_stop" and s["estop"] is True, s
+    assert op.run(1)[0]["estop"] is False  # the press counted once
+    op.call("reset")
+    assert op.run(1)[0]["state"] == "holding"
 
 
 def test_stale_imu_turns_the_motors_off(op):
@@ -240,8 +251,8 @@ def test_a_message_stamped_ahead_is_refused_and_skips_no_sample(op):
 
 
 @pytest.mark.parametrize("arg,names", [
-    ("safety.supervisor.fall_angle_deg:=95.0", "supervisor.fall_angle_deg=95.0: must be < 90"),
-    ("safety.supervisor.engage_angle_deg:=30.0", "engage_angle_deg=30.0: must be below"),
+    ("safety.supervisor.fall_angle_deg:=95.0", "supervisor.fall_angle_deg=95.0: must be <= 45"),
+    ("safety.supervisor.engage_angle_deg:=30.0", "engage_angle_deg=30.0: must be <= 10"),
     ("late_periods:=0", "parameter 'late_periods': Invalid parameter value (0)"),
 ])
 def test_a_bad_parameter_stops_start_up_naming_the_key(arg, names):

@@ -95,3 +95,5 @@ def test_supervisor_walk_limits_must_cover_the_intents():
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "v_max_forward": 0.4}), intent)
     with pytest.raises(ParamError, match="yaw_rate_max=0.5 .*max_turn_rate_dps"):
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "yaw_rate_max": 0.5}), intent)
+    with pytest.raises(ParamError, match="v_max_backward=0.1 .*walk_backward_limit_mps"):
+        check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "v_max_backward": 0.1}), intent)

@@ -119,3 +119,22 @@ def test_grip_hysteresis_and_nonfinite_force():
     assert not g.update(float("nan"), 5.0)
     with pytest.raises(ParamError, match="off_threshold"):
         GripParams(on_threshold=1.0, off_threshold=2.0)
+
+
+@pytest.mark.parametrize("key,value", [("v_max_forward", 50.0), ("accel_max", 100.0),
+                                       ("v_max_backward", 0.6), ("yaw_rate_max", 10.0)])
+def test_walk_limits_beyond_a_walkers_pace_are_refused(key, value):
+    with pytest.raises(ParamError, match=f"walk_limits.{key}={value!r}: must be <="):
+        WalkLimitParams(**{**LIM, key: value})
+
+
+def test_mixer_passes_voltage_before_engagement_only_in_simulation_and_never_on_estop():
+    from twip_control.nodes.mixer import voltage_enabled
+    d = {"motors_enabled": False, "state": "armed", "estop": False, "stamp_ns": 5}
+    assert voltage_enabled(d, True, None)
+    assert not voltage_enabled(d, False, None)  # the robot: 0 V until the supervisor engages
+    assert not voltage_enabled({**d, "estop": True}, True, None)
+    assert not voltage_enabled({**d, "state": "idle", "estop": True}, True, None)
+    assert not voltage_enabled({**d, "state": "fallen"}, True, None)
+    assert not voltage_enabled(d, True, 4)  # after the first engagement: the supervisor's word
+    assert voltage_enabled({**d, "motors_enabled": True, "state": "walking"}, False, 4)

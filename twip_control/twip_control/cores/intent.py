@@ -36,7 +36,8 @@ from ._util import ParamError, check_keys, choice, is_batch, number, sat
 from .goto import GotoPlanner
 
 KEYS = ("mode", "force_threshold_n", "sensor_half_distance_m", "walk_reference_force_n",
-        "walk_reference_speed_mps", "walk_speed_limit_mps", "turn_reference_torque_nm",
+        "walk_reference_speed_mps", "walk_speed_limit_mps", "walk_backward_limit_mps",
+        "turn_reference_torque_nm",
         "turn_reference_rate_dps", "max_turn_rate_dps", "torque_deadband_nm", "walk_accel_mps2",
         "walk_decel_mps2", "turn_accel_dps2", "goto")
 MODES = ("walk", "goto")
@@ -61,7 +62,7 @@ def handrail_force_torque(f_l: float, f_r: float, threshold: float, d: float):
 class IntentCore:
     def __init__(self, *, mode, force_threshold_n, sensor_half_distance_m,
                  walk_reference_force_n, walk_reference_speed_mps, walk_speed_limit_mps,
-                 turn_reference_torque_nm, turn_reference_rate_dps, max_turn_rate_dps,
+                 walk_backward_limit_mps, turn_reference_torque_nm, turn_reference_rate_dps, max_turn_rate_dps,
                  torque_deadband_nm, walk_accel_mps2, walk_decel_mps2, turn_accel_dps2,
                  goto: GotoPlanner, dt: float):
         """Every value comes from config/control.yaml (``from_params``): the paper's figures
@@ -71,6 +72,7 @@ class IntentCore:
         self.d = float(sensor_half_distance_m)
         self.m_p = walk_reference_speed_mps / walk_reference_force_n
         self.v_max = float(walk_speed_limit_mps)
+        self.v_back = float(walk_backward_limit_mps)  # pulling the handrail: slower backwards
         self.m_phi = math.radians(turn_reference_rate_dps) / turn_reference_torque_nm
         self.r_max = math.radians(max_turn_rate_dps)
         self.t_db = float(torque_deadband_nm)
@@ -124,7 +126,9 @@ class IntentCore:
             g = self.goto.step(odom.x, odom.y, odom.yaw, *self.goal)
             self.last_goto = g
             return MotionCommand(0.0, 0.0, g.v, g.yaw_rate)
-        v = sat(self.m_p * f, self.v_max)
+        v = self.m_p * f
+        v = (np.clip(v, -self.v_back, self.v_max) if is_batch(v) else
+             min(max(v, -self.v_back), self.v_max))
         if is_batch(t):
             r = np.where(np.abs(t) < self.t_db, 0.0, sat(self.m_phi * t, self.r_max))
         else:

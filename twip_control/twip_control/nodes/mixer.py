@@ -36,6 +36,17 @@ from twip_msgs_py.node_tools import (ConfigError, ParamSpec, ShellNode, Stage, b
 
 NS = 1e-9
 PRE_ENGAGE = ("idle", "armed")
+
+
+def voltage_enabled(decision: dict, auto_arm: bool, engaged_at) -> bool:
+    """Whether the supervisor's decision (a /safety/state dict) lets voltage through: motors on,
+    or -- auto_arm only (simulation) -- before the first engagement (``engaged_at``: its stamp,
+    None before it) in idle/armed without an e-stop, so the loops drive the robot from sample
+    0 as in the offline simulator. A fall latches ``fallen``, which is not such a state."""
+    if decision["motors_enabled"]:
+        return True
+    return (auto_arm and decision["state"] in PRE_ENGAGE and not decision.get("estop", False)
+            and (engaged_at is None or decision["stamp_ns"] < engaged_at))
 SUPERVISOR = "safety_supervisor"
 
 
@@ -86,6 +97,9 @@ class Mixer(ShellNode):
                              "mixer.watchdog_timeout_s")
         self.use_sup = bool(self.p["use_supervisor"])
         self.auto_arm = self.use_sup and bool(self.p["auto_arm"])
+        if self.auto_arm and not self.get_parameter("use_sim_time").value:
+            raise ConfigError("mixer: auto_arm=true (voltage before the supervisor engages) is "
+                              "for simulation only and needs use_sim_time:=true")
         self.pub = self.publisher("device_motor_cmd")
         self.join = StampJoin(("v_psi", "v_phi") + (("safety",) if self.use_sup else ()))
         self.stage = Stage(self)
@@ -143,10 +157,7 @@ class Mixer(ShellNode):
 
     # ------------------------------------------------------------------ gating
     def _enabled(self, d: dict) -> bool:
-        if d["motors_enabled"]:
-            return True
-        return (self.auto_arm and d["state"] in PRE_ENGAGE
-                and (self.engaged_at is None or d["stamp_ns"] < self.engaged_at))
+        return voltage_enabled(d, self.auto_arm, self.engaged_at)
 
     def _on_safety(self, d: dict):
         stamp = d["stamp_ns"]

@@ -104,6 +104,7 @@ class SafetySupervisorNode(ShellNode):
         self.latest: dict = {}  # key -> (stamp_ns, value)
         self.last_stepped = -1
         self.estop_topic = False
+        self.estop_pressed = False  # asserted on the topic since the last sample
         self.estop_latch = False
         self.requests = {"arm": False, "disarm": False, "reset": False}
         self.pub_state = self.publisher("safety_state")
@@ -205,6 +206,8 @@ class SafetySupervisorNode(ShellNode):
         if asserted != self.estop_topic:
             self.get_logger().warning(f"e-stop topic: {'asserted' if asserted else 'released'}")
         self.estop_topic = asserted
+        # a press shorter than a sample (or during a gap of inputs) still reaches the next one
+        self.estop_pressed = self.estop_pressed or asserted
 
     # ------------------------------------------------------------------ services
     def _request(self, what: str, resp):
@@ -248,7 +251,8 @@ class SafetySupervisorNode(ShellNode):
         odom = self.latest.get("odom")
         speed = (odom[1] if odom is not None and t - odom[0] * NS <= sp.encoder_max_age
                  else None)
-        estop = self.estop_topic or self.estop_latch
+        estop = self.estop_topic or self.estop_pressed or self.estop_latch
+        self.estop_pressed = False
         req, self.requests = self.requests, {"arm": False, "disarm": False, "reset": False}
         d = self.stage.step(
             t, None if imu is None else imu[1][0], self._stamp_s("imu"),

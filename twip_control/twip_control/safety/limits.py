@@ -12,9 +12,12 @@ import dataclasses
 import math
 from typing import Any, Mapping
 
-from twip_control.safety.params import ParamError, from_mapping, positive
+from twip_control.safety.params import ParamError, at_most, from_mapping, positive
 
 _PREFIX = "walk_limits."
+# the loosest walk limits accepted (SI): beyond them a limit no longer limits a walk
+WALK_LIMIT_CAPS = {"v_max_forward": 1.0, "v_max_backward": 0.5, "accel_max": 2.0,
+                   "decel_max": 3.0, "yaw_rate_max": 1.6, "yaw_accel_max": 6.0}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,7 +33,8 @@ class WalkLimitParams:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            positive(_PREFIX, f.name, getattr(self, f.name))
+            at_most(_PREFIX, f.name, positive(_PREFIX, f.name, getattr(self, f.name)),
+                    WALK_LIMIT_CAPS[f.name], "a walker's pace; docs/safety.md")
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> "WalkLimitParams":

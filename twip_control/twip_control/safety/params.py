@@ -32,6 +32,13 @@ def positive(prefix: str, key: str, value: Any) -> float:
     return v
 
 
+def at_most(prefix: str, key: str, value: float, hi: float, why: str) -> float:
+    """Refuse a safety threshold set beyond what keeps the rule meaningful (``why``)."""
+    if value > hi:
+        raise ParamError(f"{prefix}{key}={value!r}: must be <= {hi:g} ({why})")
+    return value
+
+
 def non_negative(prefix: str, key: str, value: Any) -> float:
     v = _num(prefix, key, value)
     if v < 0.0:

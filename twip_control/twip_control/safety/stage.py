@@ -94,6 +94,8 @@ def check_walk_limits_cover_intent(limits: WalkLimitParams, intent: Mapping[str,
     the command would jump down when a stop begins. Raises ParamError naming both keys."""
     pairs = (("v_max_forward", limits.v_max_forward, "walk_speed_limit_mps",
               float(intent["walk_speed_limit_mps"])),
+             ("v_max_backward", limits.v_max_backward, "walk_backward_limit_mps",
+              float(intent["walk_backward_limit_mps"])),
              ("yaw_rate_max", limits.yaw_rate_max, "max_turn_rate_dps",
               math.radians(float(intent["max_turn_rate_dps"]))),
              ("decel_max", limits.decel_max, "walk_decel_mps2",

@@ -26,7 +26,8 @@ import enum
 import math
 from typing import Any, Mapping, Optional
 
-from twip_control.safety.params import ParamError, count, from_mapping, non_negative, positive
+from twip_control.safety.params import (ParamError, at_most, count, from_mapping, non_negative,
+                                         positive)
 
 
 class State(str, enum.Enum):
@@ -43,6 +44,15 @@ STOP_POWER_OFF = 0  # IEC 60204-1 category 0: motors off
 STOP_CONTROLLED = 2  # category 2: controlled stop, power kept, standstill held
 
 _PREFIX = "supervisor."
+
+
+# Upper bounds of the thresholds: beyond them a rule no longer protects (a stale-IMU limit of
+# seconds, a fall angle past any catch), so such a value is refused, not run.
+MAX_FALL_ANGLE_DEG = 45.0
+MAX_ENGAGE_ANGLE_DEG = 10.0
+MAX_IMU_AGE_S = 0.1  # issue 6: stale IMU (3 control periods, 75 ms at 40 Hz): motors off
+MAX_INPUT_AGE_S = 0.25  # encoders, force sensors
+MAX_GRIP_CONFIRM_S = 0.5  # hands on / off confirmation
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,19 +74,26 @@ class SupervisorParams:
     def __post_init__(self):
         p = _PREFIX
         positive(p, "control_period", self.control_period)
-        fall = positive(p, "fall_angle_deg", self.fall_angle_deg)
-        if fall >= 90.0:
-            raise ParamError(f"{p}fall_angle_deg={self.fall_angle_deg!r}: must be < 90")
-        engage = positive(p, "engage_angle_deg", self.engage_angle_deg)
+        fall = at_most(p, "fall_angle_deg", positive(p, "fall_angle_deg", self.fall_angle_deg),
+                       MAX_FALL_ANGLE_DEG, "no catch is possible from further over; issue 6: 25")
+        engage = at_most(p, "engage_angle_deg",
+                         positive(p, "engage_angle_deg", self.engage_angle_deg),
+                         MAX_ENGAGE_ANGLE_DEG, "balance starts only from near upright")
         if engage >= fall:
             raise ParamError(f"{p}engage_angle_deg={self.engage_angle_deg!r}: must be below "
                              f"fall_angle_deg={self.fall_angle_deg!r} (re-arm hysteresis)")
         count(p, "engage_samples", self.engage_samples)
-        for key in ("imu_max_age_periods", "encoder_max_age_periods", "force_max_age_periods"):
+        for key, max_s in (("imu_max_age_periods", MAX_IMU_AGE_S),
+                           ("encoder_max_age_periods", MAX_INPUT_AGE_S),
+                           ("force_max_age_periods", MAX_INPUT_AGE_S)):
             if positive(p, key, getattr(self, key)) < 1.0:
                 raise ParamError(f"{p}{key}={getattr(self, key)!r}: must be >= 1 period")
-        count(p, "hands_on_samples", self.hands_on_samples)
-        count(p, "hands_off_samples", self.hands_off_samples)
+            at_most(p, key, getattr(self, key), max_s / self.control_period,
+                    f"{max_s:g} s at the control period {self.control_period:g} s")
+        for key in ("hands_on_samples", "hands_off_samples"):
+            count(p, key, getattr(self, key))
+            at_most(p, key, getattr(self, key), round(MAX_GRIP_CONFIRM_S / self.control_period),
+                    f"{MAX_GRIP_CONFIRM_S:g} s of confirmation at the control period")
         non_negative(p, "standstill_speed", self.standstill_speed)
         count(p, "standstill_samples", self.standstill_samples)
 
@@ -258,7 +275,12 @@ class SafetySupervisor:
                 else:
                     self._go(t, State.ARMED, "arm request")
         elif s is State.ARMED:
-            if u.estop:
+            if pitch_ok and abs(u.pitch) > self._fall:  # an armed robot can fall too (a
+                # simulation's auto_arm passes voltage before engaging): latched like any fall
+                self._go(t, State.FALLEN, f"fall while armed: |pitch| "
+                         f"{math.degrees(abs(u.pitch)):.1f} deg > fall_angle_deg "
+                         f"{p.fall_angle_deg:g}", STOP_POWER_OFF)
+            elif u.estop:
                 self._go(t, State.IDLE, "e-stop while armed")
             elif u.disarm_request:
                 self._go(t, State.IDLE, "disarm request")
