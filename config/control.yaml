@@ -85,6 +85,8 @@ handrail_intent:
       turn_reference_rate_dps: 15.0
       max_turn_rate_dps: 30.0
       torque_deadband_nm: 0.1      # |T| below: no turn (sensor noise); not in the paper
+      min_grip_n: 0.3              # no turn unless both grips read at least this (a hand off, or
+                                   # an unplugged sensor reading 0 N, is no twist); not in the paper
       walk_accel_mps2: 0.5         # walk command slew limit when speeding up (issue 6, not in the paper)
       walk_decel_mps2: 0.8         # walk command slew limit when slowing down (0.5 m/s -> 0 in 0.63 s)
       turn_accel_dps2: 86.0        # yaw-rate command, deg/s^2 (1.5 rad/s^2)

@@ -297,3 +297,23 @@ def test_stale_encoder_bridge_carries_the_momentum_speed():
     assert od1.v == pytest.approx(w1 - lam * dpsi, abs=1e-12)
     assert abs(od1.v - (od.v + cas.dt * kap * (psi - trim))) > 0.1  # not the old v bridge
     cas.step(0.0)
+
+
+def test_intent_turns_only_with_both_hands_on_the_handrail():
+    # one grip at 0 N (a hand off, or its sensor unplugged) must not read the other hand's push
+    # as a twist (T = (F_r - F_l) d): no turn, no walk; both hands on, the same twist turns
+    cfg = CC.load_control_config()
+    it = CC.build_intent(cfg)
+    for _ in range(80):
+        c = it.step(10.0, 0.0)
+    assert c == (0.0, 0.0, 0.0, 0.0)
+    for _ in range(80):
+        c = it.step(3.0, 0.5)  # walk_assist's twist: both grips on
+    assert math.degrees(c.yaw_rate_ff) == pytest.approx(-15.0)
+    batch = CC.build_intent(cfg)
+    for _ in range(80):
+        cb = batch.step(np.array([10.0, 3.0]), np.array([0.0, 0.5]))
+    assert cb.yaw_rate_ff[0] == 0.0 and math.degrees(cb.yaw_rate_ff[1]) == pytest.approx(-15.0)
+    with pytest.raises(ParamError, match="min_grip_n=2.5: must be below force_threshold_n"):
+        CC.build_intent(CC.load_control_config(overrides={"handrail_intent": {"intent": {
+            **cfg["handrail_intent"]["intent"], "min_grip_n": 2.5}}}))

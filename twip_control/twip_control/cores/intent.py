@@ -38,7 +38,8 @@ from .goto import GotoPlanner
 KEYS = ("mode", "force_threshold_n", "sensor_half_distance_m", "walk_reference_force_n",
         "walk_reference_speed_mps", "walk_speed_limit_mps", "walk_backward_limit_mps",
         "turn_reference_torque_nm",
-        "turn_reference_rate_dps", "max_turn_rate_dps", "torque_deadband_nm", "walk_accel_mps2",
+        "turn_reference_rate_dps", "max_turn_rate_dps", "torque_deadband_nm", "min_grip_n",
+        "walk_accel_mps2",
         "walk_decel_mps2", "turn_accel_dps2", "goto")
 MODES = ("walk", "goto")
 
@@ -63,7 +64,7 @@ class IntentCore:
     def __init__(self, *, mode, force_threshold_n, sensor_half_distance_m,
                  walk_reference_force_n, walk_reference_speed_mps, walk_speed_limit_mps,
                  walk_backward_limit_mps, turn_reference_torque_nm, turn_reference_rate_dps, max_turn_rate_dps,
-                 torque_deadband_nm, walk_accel_mps2, walk_decel_mps2, turn_accel_dps2,
+                 torque_deadband_nm, min_grip_n, walk_accel_mps2, walk_decel_mps2, turn_accel_dps2,
                  goto: GotoPlanner, dt: float):
         """Every value comes from config/control.yaml (``from_params``): the paper's figures
         (Eq. 32-33 threshold, the Section 5 walk and turn references) are cited there."""
@@ -76,6 +77,9 @@ class IntentCore:
         self.m_phi = math.radians(turn_reference_rate_dps) / turn_reference_torque_nm
         self.r_max = math.radians(max_turn_rate_dps)
         self.t_db = float(torque_deadband_nm)
+        # both hands on the handrail for any motion: one grip below this (a hand off, or its
+        # sensor unplugged: it reads 0 N) would otherwise read the other hand's push as a twist
+        self.min_grip = float(min_grip_n)
         self.dv_up, self.dv_down = walk_accel_mps2 * dt, walk_decel_mps2 * dt
         self.dr = math.radians(turn_accel_dps2) * dt
         self.goto = goto
@@ -91,8 +95,12 @@ class IntentCore:
             dt = 1.0 / float(read_design_tree()["rate_hz"])
         check_keys(params, KEYS, where=w)
         nums = {k: number(params, k, w, 0, lo_open=True) for k in KEYS
-                if k not in ("mode", "goto", "torque_deadband_nm")}
+                if k not in ("mode", "goto", "torque_deadband_nm", "min_grip_n")}
         nums["torque_deadband_nm"] = number(params, "torque_deadband_nm", w, 0)
+        nums["min_grip_n"] = number(params, "min_grip_n", w, 0)
+        if nums["min_grip_n"] >= nums["force_threshold_n"]:
+            raise ParamError(f"{w}.min_grip_n={nums['min_grip_n']!r}: must be below "
+                             f"force_threshold_n={nums['force_threshold_n']!r}")
         return cls(mode=choice(params, "mode", MODES, w), goto=GotoPlanner.from_params(
             params["goto"], dt=dt), dt=dt, **nums)
 
@@ -129,10 +137,12 @@ class IntentCore:
         v = self.m_p * f
         v = (np.clip(v, -self.v_back, self.v_max) if is_batch(v) else
              min(max(v, -self.v_back), self.v_max))
-        if is_batch(t):
-            r = np.where(np.abs(t) < self.t_db, 0.0, sat(self.m_phi * t, self.r_max))
+        if is_batch(t) or is_batch(f_l) or is_batch(f_r):
+            grip = np.minimum(np.abs(f_l), np.abs(f_r)) >= self.min_grip
+            r = np.where((np.abs(t) < self.t_db) | ~grip, 0.0, sat(self.m_phi * t, self.r_max))
         else:
-            r = 0.0 if abs(t) < self.t_db else sat(self.m_phi * t, self.r_max)
+            grip = min(abs(f_l), abs(f_r)) >= self.min_grip
+            r = 0.0 if abs(t) < self.t_db or not grip else sat(self.m_phi * t, self.r_max)
         self.v = _slew(self.v, v, self.dv_up, self.dv_down)
         self.r = _slew(self.r, r, self.dr, self.dr)
         return MotionCommand(0.0, 0.0, self.v, self.r)
