@@ -82,15 +82,16 @@ def test_paper_figure_from_the_bag(graph_run, tmp_path):
 def test_walk_assist_bag_gives_the_live_summary_s_walk_figures(tmp_path):
     """`twip analyze` of a walk_assist bag reports the scenario's own figures (speed, turn,
     stop, roll-back, hold) equal to those of the run's record (what `twip launch` prints)."""
-    from twip_bringup.cmd_analyze import FIGURE_KEYS, csv_row
+    from twip_bringup.cmd_analyze import SCENARIO_FIGURE_KEYS, csv_row
     res = launcher.run_graph("walk_assist", "lockstep", seed=0, run_dir=tmp_path,
                              record_bag=True, log=lambda s: None)
     live = launcher.record_metrics(tmp_path / "run")
     full = analyze(load_run(res.bag))
     got = full["metrics"]
-    keys = [k for k in FIGURE_KEYS if k in live]
+    keys = [k for k in SCENARIO_FIGURE_KEYS if k in live]
     row = csv_row(full)  # --csv: a column per figure, empty (None) where the scenario has none
-    assert set(FIGURE_KEYS) <= set(row) and row["stop_distance_m"] == got["stop_distance_m"]
+    assert set(SCENARIO_FIGURE_KEYS) <= set(row)
+    assert row["stop_distance_m"] == got["stop_distance_m"]
     assert row["final_error_m"] is None
     assert {"steady_speed_mps", "turn_rate_dps", "stop_distance_m", "release_rollback_m",
             "hold_speed_mps"} <= set(keys)

@@ -359,9 +359,10 @@ def analyze(run: dict) -> dict:
             "rejected": dict(run.get("rejected", {})), "metrics": metrics}
 
 
-FIGURE_KEYS = ("steady_speed_mps", "turn_rate_dps", "stop_distance_m", "release_rollback_m",
-               "hold_drift_m", "hold_speed_mps", "final_error_m", "final_heading_error_deg",
-               "max_final_error_m", "max_final_heading_error_deg", "drift_accel_mps2")
+SCENARIO_FIGURE_KEYS = (  # the scenarios' own figures (twip_sim.offline.scenario_figures)
+    "steady_speed_mps", "turn_rate_dps", "stop_distance_m", "release_rollback_m", "hold_drift_m",
+    "hold_speed_mps", "final_error_m", "final_heading_error_deg", "max_final_error_m",
+    "max_final_heading_error_deg", "drift_accel_mps2")
 
 
 def scenario_figures(run: dict) -> dict:
@@ -382,11 +383,11 @@ def scenario_figures(run: dict) -> dict:
     res = offline.Result(sc.name, "bag", 0, run["balance_point_deg"] or 0.0,
                          float(rec["t"][1] - rec["t"][0]), rec, 0.0, windows)
     figs = offline.scenario_figures(res)
-    return {k: figs[k] for k in FIGURE_KEYS if k in figs}
+    return {k: figs[k] for k in SCENARIO_FIGURE_KEYS if k in figs}
 
 
 def _figures_line(metrics: dict) -> str:
-    got = [(k, metrics[k]) for k in FIGURE_KEYS if k in metrics]
+    got = [(k, metrics[k]) for k in SCENARIO_FIGURE_KEYS if k in metrics]
     if not got:
         return ""
     return "\n  scenario: " + ", ".join(
@@ -400,7 +401,7 @@ def csv_row(res: dict) -> dict:
         row[f"psi.{k}"] = res["metrics"]["psi"][k]
     for k in POS_KEYS:
         row[f"position.{k}"] = res["metrics"]["position"][k]
-    for k in FIGURE_KEYS:  # every column in every row: bags of different scenarios mix
+    for k in SCENARIO_FIGURE_KEYS:  # every column in every row: bags of different scenarios mix
         row[k] = res["metrics"].get(k)
     row["rejected"] = sum(res.get("rejected", {}).values())
     return row
