@@ -333,3 +333,10 @@ def test_thresholds_beyond_what_protects_are_refused(key, value, needle):
 def test_engage_angle_must_be_below_the_fall_angle():
     with pytest.raises(ParamError, match="engage_angle_deg=9.0: must be below fall_angle_deg"):
         SupervisorParams(control_period=T, fall_angle_deg=8.0, engage_angle_deg=9.0)
+
+
+def test_arming_a_robot_lying_past_the_fall_angle_is_refused():
+    r = Rig(fall_angle_deg=25.0)
+    out = r.step(arm_request=True, pitch=80 * DEG)
+    assert out.state is State.IDLE and "arm refused: |pitch| 80.0 deg" in out.refused
+    assert r.step(arm_request=True, pitch=3 * DEG).state is State.ARMED

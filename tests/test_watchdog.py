@@ -138,3 +138,38 @@ def test_mixer_passes_voltage_before_engagement_only_in_simulation_and_never_on_
     assert not voltage_enabled({**d, "state": "fallen"}, True, None)
     assert not voltage_enabled(d, True, 4)  # after the first engagement: the supervisor's word
     assert voltage_enabled({**d, "motors_enabled": True, "state": "walking"}, False, 4)
+
+
+def test_the_auto_arm_start_up_window_closes_for_good():
+    """A fall while armed then a reset, or an e-stop / disarm while armed, brings the
+    supervisor back to idle with no engagement ever: voltage must not flow there again (the
+    robot could lie on the floor); the supervisor core and the mixer's gate together."""
+    from twip_control.nodes.mixer import closes_window, voltage_enabled
+    from twip_control.safety import SafetySupervisor, SupervisorInput, SupervisorParams
+    T = 0.025
+
+    def run(events):
+        sup = SafetySupervisor(SupervisorParams(control_period=T))
+        closed, armed_seen, out = None, False, []
+        for k, ev in enumerate(events):
+            o = sup.step(SupervisorInput(t=k * T, pitch=ev.get("pitch", 0.3), imu_age=0.0,
+                                         encoder_age=0.0, force_age=0.0, hands_on=False,
+                                         estop=ev.get("estop", False),
+                                         arm_request=ev.get("arm", False),
+                                         reset_request=ev.get("reset", False),
+                                         disarm_request=ev.get("disarm", False)))
+            d = {"motors_enabled": o.motors_enabled, "state": o.state.value,
+                 "estop": ev.get("estop", False), "stamp_ns": k}
+            if closed is None and closes_window(d, armed_seen):
+                closed = k
+            armed_seen = armed_seen or d["state"] == "armed"
+            out.append((d["state"], voltage_enabled(d, True, closed)))
+        return out
+    # pitch 0.3 rad (17 deg): armed, never upright enough to engage
+    s = run([{}, {"arm": True}, {}, {"estop": True}, {}, {}, {"pitch": 1.2}])
+    assert s[0] == ("idle", True) and s[2] == ("armed", True)  # start-up: the loops drive
+    assert s[3] == ("idle", False) and all(not v for _, v in s[3:]), s  # e-stop, released
+    s = run([{"arm": True}, {}, {"pitch": 0.5}, {"reset": True}, {}])
+    assert s[2] == ("fallen", False) and s[3] == ("idle", False) and not s[4][1], s
+    s = run([{"arm": True}, {"disarm": True}, {}])
+    assert s[1] == ("idle", False) and not s[2][1], s

@@ -5,10 +5,12 @@ The paper's M_p = 0.007 and M_phi = 0.1 do not chain to its stated behaviour (0.
 C_p = 0.09 is 0.0095 m/s, not 0.4 m/s, and Section 4.2 limits V_ref to 0.3 m/s), so this core
 maps the user's effort to *rates*, calibrated on the behaviour the paper states:
 
-    v_ff        = min(M_p F, walk_speed_limit),   M_p   = 0.4 m/s / 15 N     (Section 5 text)
+    v_ff        = clip(M_p F, -walk_backward_limit, walk_speed_limit),  M_p = 0.4 m/s / 15 N
     yaw_rate_ff = sat(M_phi T, max_turn_rate),    M_phi = 15 deg/s / 0.5 N m (Section 5 text)
 
-(T inside +-``torque_deadband_nm`` is treated as 0 so sensor noise does not turn the robot.) Both
+(T inside +-``torque_deadband_nm`` is treated as 0 so sensor noise does not turn the robot, and
+there is no turn unless both grips read at least ``min_grip_n``: one hand off, or one sensor
+unplugged at 0 N, is not a twist; neither is in the paper.) Both
 commands are then slew-limited (issue 6: "speed and acceleration limits on the walk commands";
 not in the paper): |v_ff| grows by at most ``walk_accel_mps2`` and shrinks by at most
 ``walk_decel_mps2`` per second, yaw_rate_ff changes by at most ``turn_accel_dps2``, so a shove
@@ -77,7 +79,7 @@ class IntentCore:
         self.m_phi = math.radians(turn_reference_rate_dps) / turn_reference_torque_nm
         self.r_max = math.radians(max_turn_rate_dps)
         self.t_db = float(torque_deadband_nm)
-        # both hands on the handrail for any motion: one grip below this (a hand off, or its
+        # both hands on the handrail for any turn: one grip below this (a hand off, or its
         # sensor unplugged: it reads 0 N) would otherwise read the other hand's push as a twist
         self.min_grip = float(min_grip_n)
         self.dv_up, self.dv_down = walk_accel_mps2 * dt, walk_decel_mps2 * dt

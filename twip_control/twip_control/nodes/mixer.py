@@ -38,15 +38,25 @@ NS = 1e-9
 PRE_ENGAGE = ("idle", "armed")
 
 
-def voltage_enabled(decision: dict, auto_arm: bool, engaged_at) -> bool:
+def voltage_enabled(decision: dict, auto_arm: bool, closed_at) -> bool:
     """Whether the supervisor's decision (a /safety/state dict) lets voltage through: motors on,
-    or -- auto_arm only (simulation) -- before the first engagement (``engaged_at``: its stamp,
-    None before it) in idle/armed without an e-stop, so the loops drive the robot from sample
-    0 as in the offline simulator. A fall latches ``fallen``, which is not such a state."""
+    or -- auto_arm only (simulation) -- in idle/armed without an e-stop while the start-up window
+    is open (``closed_at``: the stamp that closed it, None while open; ``closes_window``), so the
+    loops drive the robot from sample 0 as in the offline simulator."""
     if decision["motors_enabled"]:
         return True
     return (auto_arm and decision["state"] in PRE_ENGAGE and not decision.get("estop", False)
-            and (engaged_at is None or decision["stamp_ns"] < engaged_at))
+            and (closed_at is None or decision["stamp_ns"] < closed_at))
+
+
+def closes_window(decision: dict, armed_seen: bool) -> bool:
+    """The start-up window of auto_arm ends for good at the first engagement (motors on), at
+    an e-stop, at any state but idle/armed (a fall while armed: fallen), and at idle after armed
+    (an e-stop or a disarm): from then on only the supervisor's ``motors_enabled`` counts, and
+    after a reset the robot must be armed by hand."""
+    return (decision["motors_enabled"] or decision.get("estop", False)
+            or decision["state"] not in PRE_ENGAGE
+            or (decision["state"] == "idle" and armed_seen))
 SUPERVISOR = "safety_supervisor"
 
 
@@ -105,7 +115,8 @@ class Mixer(ShellNode):
         self.stage = Stage(self)
         self.last_pub = -1  # stamp of the last command published
         self.first_in: dict = {}  # stamp -> wall time of its first input (watchdog timeout)
-        self.engaged_at = None  # stamp of the first motors-on decision
+        self.engaged_at = None  # stamp that closed the auto_arm start-up window (closes_window)
+        self._armed_seen = False
         self.last_decision = None
         for k in ("gated", "disabled_early", "watchdog_outputs", "watchdog_zero"):
             self.count(k, 0)
@@ -161,8 +172,9 @@ class Mixer(ShellNode):
 
     def _on_safety(self, d: dict):
         stamp = d["stamp_ns"]
-        if d["motors_enabled"] and self.engaged_at is None:
+        if self.engaged_at is None and closes_window(d, self._armed_seen):
             self.engaged_at = stamp
+        self._armed_seen = self._armed_seen or d["state"] == "armed"
         self.last_decision = d
         clock = self._clock_sample()
         if (not self._enabled(d) and stamp < clock and clock > self.last_pub

@@ -14,7 +14,7 @@ States::
     walking --hands off--> holding --hands on--> walking
     any motors-on state --e-stop / stale encoders--> protective_stop (category 2, balancing)
     any motors-on state --stale IMU--> protective_stop (category 0, motors off)
-    any motors-on state --|pitch| > fall angle--> fallen (motors off)
+    any motors-on state, and armed --|pitch| > fall angle--> fallen (motors off)
     fallen / protective_stop(0) --reset--> idle;  protective_stop(2) --reset--> holding
 
 Pure core: no rclpy, no clock. The caller passes sample time, ages and flags (SupervisorInput).
@@ -92,7 +92,8 @@ class SupervisorParams:
                     f"{max_s:g} s at the control period {self.control_period:g} s")
         for key in ("hands_on_samples", "hands_off_samples"):
             count(p, key, getattr(self, key))
-            at_most(p, key, getattr(self, key), round(MAX_GRIP_CONFIRM_S / self.control_period),
+            at_most(p, key, getattr(self, key),
+                    math.floor(MAX_GRIP_CONFIRM_S / self.control_period + 1e-9),
                     f"{MAX_GRIP_CONFIRM_S:g} s of confirmation at the control period")
         non_negative(p, "standstill_speed", self.standstill_speed)
         count(p, "standstill_samples", self.standstill_samples)
@@ -272,6 +273,9 @@ class SafetySupervisor:
                     refused = "arm refused: no fresh IMU sample"
                 elif not enc_fresh:
                     refused = "arm refused: no fresh encoder sample"
+                elif abs(u.pitch) > self._fall:
+                    refused = (f"arm refused: |pitch| {math.degrees(abs(u.pitch)):.1f} deg > "
+                               f"fall_angle_deg {p.fall_angle_deg:g}: stand the robot up first")
                 else:
                     self._go(t, State.ARMED, "arm request")
         elif s is State.ARMED:
