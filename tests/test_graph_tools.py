@@ -122,6 +122,7 @@ def test_config_nodes_yaml_declares_only_parameters_the_nodes_know():
     ("motor_voltage_limit_v:=-1.0", "motor_voltage_limit_v"),
     ("deadline:=0.0", "parameter 'deadline': Invalid parameter value (0.0)"),
     ("motor_voltage_limit_v:=fast", "motor_voltage_limit_v"),
+    ("auto_arm:=true", "auto_arm=true (voltage before the supervisor engages) is for simulation"),
 ])
 def test_a_node_refuses_an_invalid_parameter_with_the_reason(override, needle):
     p = subprocess.run([sys.executable, "-m", "twip_control.nodes.mixer", "--ros-args",
