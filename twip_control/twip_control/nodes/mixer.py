@@ -57,6 +57,8 @@ def closes_window(decision: dict, armed_seen: bool) -> bool:
     return (decision["motors_enabled"] or decision.get("estop", False)
             or decision["state"] not in PRE_ENGAGE
             or (decision["state"] == "idle" and armed_seen))
+
+
 SUPERVISOR = "safety_supervisor"
 
 
@@ -115,7 +117,8 @@ class Mixer(ShellNode):
         self.stage = Stage(self)
         self.last_pub = -1  # stamp of the last command published
         self.first_in: dict = {}  # stamp -> wall time of its first input (watchdog timeout)
-        self.engaged_at = None  # stamp that closed the auto_arm start-up window (closes_window)
+        self.engaged_at = None  # stamp of the first motors-on decision (/diagnostics)
+        self.window_closed_at = None  # the stamp that closed auto_arm's start-up window
         self._armed_seen = False
         self.last_decision = None
         for k in ("gated", "disabled_early", "watchdog_outputs", "watchdog_zero"):
@@ -168,12 +171,14 @@ class Mixer(ShellNode):
 
     # ------------------------------------------------------------------ gating
     def _enabled(self, d: dict) -> bool:
-        return voltage_enabled(d, self.auto_arm, self.engaged_at)
+        return voltage_enabled(d, self.auto_arm, self.window_closed_at)
 
     def _on_safety(self, d: dict):
         stamp = d["stamp_ns"]
-        if self.engaged_at is None and closes_window(d, self._armed_seen):
+        if d["motors_enabled"] and self.engaged_at is None:
             self.engaged_at = stamp
+        if self.window_closed_at is None and closes_window(d, self._armed_seen):
+            self.window_closed_at = stamp
         self._armed_seen = self._armed_seen or d["state"] == "armed"
         self.last_decision = d
         clock = self._clock_sample()
