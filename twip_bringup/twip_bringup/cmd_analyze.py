@@ -376,10 +376,7 @@ def scenario_figures(run: dict) -> dict:
         return {}
     sc = SC.get(run["scenario"])
     rec = figure_record(run)
-    t_end = float(rec["t"][-1])
-    windows = {k: tuple(v) for k, v in sc.windows.items() if v[0] < t_end}
-    if "final" in sc.windows and "final" not in windows:
-        windows["final"] = (t_end, t_end)
+    windows = offline.windows_within(sc.windows, float(rec["t"][-1]))
     res = offline.Result(sc.name, "bag", 0, run["balance_point_deg"] or 0.0,
                          float(rec["t"][1] - rec["t"][0]), rec, 0.0, windows)
     figs = offline.scenario_figures(res)

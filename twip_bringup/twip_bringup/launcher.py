@@ -66,6 +66,8 @@ SCENARIOS = scenario_names()
 def default_mode(scenario: str) -> str:
     """realtime for the interactive scenario (a person at the keyboard), else lockstep."""
     return "realtime" if scenario == INTERACTIVE else "lockstep"
+
+
 BACKENDS = ("sim", "emulated")  # emulated: twip_drivers.emulated_graph (docs/devices.md)
 
 
@@ -539,12 +541,7 @@ def metrics_of(rec: dict, info: dict) -> dict:
 
     from twip_sim import offline
     full = {k: rec.get(k, np.full(len(rec["t"]), np.nan)) for k in offline.RECORD}
-    t_end = float(rec["t"][-1])
-    # a shortened run: analysis windows that start after its end do not apply, except the one
-    # the go-to figures always read ("final"), which shrinks to the last sample
-    windows = {k: tuple(v) for k, v in info["windows"].items() if v[0] < t_end}
-    if "final" in info["windows"] and "final" not in windows:
-        windows["final"] = (t_end, t_end)
+    windows = offline.windows_within(info["windows"], float(rec["t"][-1]))
     res = offline.Result(info["scenario"], info["params"], info["seed"],
                          info["balance_point_deg"], info["dt"], full, info["wall_s"], windows)
     return res.metrics

@@ -25,6 +25,7 @@ from twip_msgs_py import contract
 from twip_msgs_py import convert as cv
 from twip_msgs_py.config_check import ConfigFileError
 from twip_msgs_py.config_comments import describe
+from twip_msgs_py.paths import config_dir
 from twip_msgs_py.qos import qos_profile
 from twip_msgs_py.units import range_for
 
@@ -85,13 +86,6 @@ class ParamSpec:
         return d
 
 
-def _file_description(node_name: str, name: str) -> Optional[str]:
-    try:
-        return describe(node_name, name)
-    except OSError:  # no config/ folder: the spec's own text
-        return None
-
-
 def declare_params(node: Node, specs: Sequence[ParamSpec]) -> dict:
     """Declare every parameter with its descriptor; refuse invalid values, naming the key.
     A parameter whose key carries a comment in config/ is described by that comment.
@@ -100,8 +94,13 @@ def declare_params(node: Node, specs: Sequence[ParamSpec]) -> dict:
     refused with the reason (read-only parameters are refused by rclpy itself).
     """
     # the comment on the key's line in config/ is its description, where the files have it
-    specs = [dataclasses.replace(s, description=d) if d else s
-             for s in specs for d in (_file_description(node.get_name(), s.name),)]
+    try:
+        cdir = config_dir()
+    except OSError:  # no config/ folder: the specs' own texts
+        cdir = None
+    if cdir is not None:
+        specs = [dataclasses.replace(s, description=d) if d else s
+                 for s in specs for d in (describe(node.get_name(), s.name, cdir),)]
     by_name = {s.name: s for s in specs}
     values = {}
     for s in specs:
@@ -184,7 +183,7 @@ def declare_tree(node: Node, tree: dict, prefix: str = "", description: str = ""
 
 def design_rate_hz() -> float:
     """The control rate of config/design.yaml (``design.rate_hz``): the default of every node."""
-    from twip_msgs_py.paths import config_dir, read_param_key
+    from twip_msgs_py.paths import read_param_key
     path = config_dir() / "design.yaml"
     rate = read_param_key(path, "design").get("rate_hz")
     if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate > 0:

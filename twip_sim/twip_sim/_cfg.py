@@ -5,7 +5,6 @@ import math
 import pathlib
 from typing import Any, Mapping
 
-
 from twip_msgs_py.config_check import check_keys, load_yaml
 
 SIM_KEYS = ("params", "integration_rate_hz", "actuation_delay_s", "motor_voltage_limit_v",

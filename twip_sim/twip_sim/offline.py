@@ -83,9 +83,10 @@ def parse_sets(items) -> tuple:
                              "design.velocity.kp=0.2")
         value = yaml.safe_load(raw)
         if parts[0] == "plant_sim" and parts[1:] in (["params"], ["balance_point_deg"]):
-            flag = "--params" if parts[1] == "params" else "--balance-point (sweep: --balance-points)"
-            raise ValueError(f"--set {item!r}: the run's {parts[1]} is set by {flag} (the "
-                             "scenario's own otherwise), not by --set")
+            flag = ("--params" if parts[1] == "params" else
+                    "--balance-point (sweep: --balance-points; default: the scenario's)")
+            raise ValueError(f"--set {item!r}: the run's {parts[1]} is set by {flag}, not by "
+                             "--set")
         bad = out_of_range(".".join(parts), value)
         if bad:  # the node declaring this key would refuse it too (twip_msgs_py.units)
             raise ValueError(f"--set {item!r}: {bad}")
@@ -188,6 +189,16 @@ class Result:
                 "balance_point_deg": self.balance_point_deg, "metrics": self.metrics,
                 "samples": int(len(self.rec["t"])), "wall_s": self.wall_s,
                 "realtime_factor": (self.rec["t"][-1] / self.wall_s) if self.wall_s else None}
+
+
+def windows_within(windows: dict, t_end: float) -> dict:
+    """A scenario's analysis windows for a run that ends at ``t_end`` (a shortened run, a bag):
+    windows that start after its end do not apply, except the one the go-to figures always read
+    ("final"), which shrinks to the last sample."""
+    out = {k: tuple(v) for k, v in windows.items() if v[0] < t_end}
+    if "final" in windows and "final" not in out:
+        out["final"] = (t_end, t_end)
+    return out
 
 
 def _window(r, w):

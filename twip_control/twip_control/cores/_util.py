@@ -51,11 +51,12 @@ def is_batch(x) -> bool:
     return isinstance(x, np.ndarray) and x.ndim > 0
 
 
-def sat(x, limit):
-    """Symmetric saturation |x| <= limit, scalar or batch."""
-    if is_batch(x) or is_batch(limit):
-        return np.clip(x, -limit, limit)
-    return -limit if x < -limit else (limit if x > limit else x)
+def sat(x, limit, lower=None):
+    """Saturation to [lower, limit] (lower = -limit: symmetric |x| <= limit), scalar or batch."""
+    lo = -limit if lower is None else lower
+    if is_batch(x) or is_batch(limit) or is_batch(lo):
+        return np.clip(x, lo, limit)
+    return lo if x < lo else (limit if x > limit else x)
 
 
 def wrap_pi(a):

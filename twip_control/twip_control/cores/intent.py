@@ -39,10 +39,9 @@ from .goto import GotoPlanner
 
 KEYS = ("mode", "force_threshold_n", "sensor_half_distance_m", "walk_reference_force_n",
         "walk_reference_speed_mps", "walk_speed_limit_mps", "walk_backward_limit_mps",
-        "turn_reference_torque_nm",
-        "turn_reference_rate_dps", "max_turn_rate_dps", "torque_deadband_nm", "min_grip_n",
-        "walk_accel_mps2",
-        "walk_decel_mps2", "turn_accel_dps2", "goto")
+        "turn_reference_torque_nm", "turn_reference_rate_dps", "max_turn_rate_dps",
+        "torque_deadband_nm", "min_grip_n", "walk_accel_mps2", "walk_decel_mps2",
+        "turn_accel_dps2", "goto")
 MODES = ("walk", "goto")
 
 
@@ -65,9 +64,9 @@ def handrail_force_torque(f_l: float, f_r: float, threshold: float, d: float):
 class IntentCore:
     def __init__(self, *, mode, force_threshold_n, sensor_half_distance_m,
                  walk_reference_force_n, walk_reference_speed_mps, walk_speed_limit_mps,
-                 walk_backward_limit_mps, turn_reference_torque_nm, turn_reference_rate_dps, max_turn_rate_dps,
-                 torque_deadband_nm, min_grip_n, walk_accel_mps2, walk_decel_mps2, turn_accel_dps2,
-                 goto: GotoPlanner, dt: float):
+                 walk_backward_limit_mps, turn_reference_torque_nm, turn_reference_rate_dps,
+                 max_turn_rate_dps, torque_deadband_nm, min_grip_n, walk_accel_mps2,
+                 walk_decel_mps2, turn_accel_dps2, goto: GotoPlanner, dt: float):
         """Every value comes from config/control.yaml (``from_params``): the paper's figures
         (Eq. 32-33 threshold, the Section 5 walk and turn references) are cited there."""
         self.mode0 = mode
@@ -136,9 +135,7 @@ class IntentCore:
             g = self.goto.step(odom.x, odom.y, odom.yaw, *self.goal)
             self.last_goto = g
             return MotionCommand(0.0, 0.0, g.v, g.yaw_rate)
-        v = self.m_p * f
-        v = (np.clip(v, -self.v_back, self.v_max) if is_batch(v) else
-             min(max(v, -self.v_back), self.v_max))
+        v = sat(self.m_p * f, self.v_max, -self.v_back)
         if is_batch(t) or is_batch(f_l) or is_batch(f_r):
             grip = np.minimum(np.abs(f_l), np.abs(f_r)) >= self.min_grip
             r = np.where((np.abs(t) < self.t_db) | ~grip, 0.0, sat(self.m_phi * t, self.r_max))
