@@ -196,8 +196,10 @@ def test_force_messages_lost_while_walking_are_hands_off_not_a_stalled_graph(tmp
 
 def test_estop_while_walking_with_hands_on_is_a_controlled_stop_while_balancing(tmp_path):
     """/safety/estop asserted at 5 s while the walker still pushes (the scenario's hands stay on
-    the handrail): protective stop category 2, the cascade and the steering follow the
-    supervisor's ramp to a stop instead of the intent, the motors keep balancing."""
+    the handrail until 10.5 s): protective stop category 2, the cascade and the steering follow
+    the supervisor's ramp to a stop instead of the intent, the hold point moves ahead to where
+    the robot can stop (left where the ramp ended it lay 0.5 m behind the robot, which then
+    rolled back 0.6 m towards the walker at up to 0.24 m/s), the motors keep balancing."""
     import rclpy
 
     from twip_msgs_py import convert as cv  # noqa: F401  (the contract's message types)
@@ -216,7 +218,7 @@ def test_estop_while_walking_with_hands_on_is_a_controlled_stop_while_balancing(
                 pub.publish(t.msg_class()(data=True))
 
         rec, info, trans, bag, died, _ = _run(
-            tmp_path, "walk_assist", 8.0,
+            tmp_path, "walk_assist", 10.0,
             [{"kind": "pause", "target": "clock", "t0": at, "t1": at + DT / 2, "value": 3.0}],
             every=press, engaged=paused, mark=PAUSED)
     finally:
@@ -226,13 +228,15 @@ def test_estop_while_walking_with_hands_on_is_a_controlled_stop_while_balancing(
     assert stop and "e-stop" in stop[0][3] and at <= stop[0][0] <= at + 2 * DT, trans
     tt, v = rec["t"], rec["v"]
     assert float(np.interp(at, tt, v)) > 0.3  # walking when pressed
-    # the hold point stops once the ramp (0.4 m/s at 0.8 m/s^2: 0.5 s) has ended, although
-    # the hands still push (the stop logic for letting go is off during the supervisor's ramp:
-    # walker_release False); the robot closes on it and stops
-    p_ref = rec["p_ref"][tt >= at + 0.7]
-    assert np.all(p_ref == p_ref[0]), p_ref
-    assert np.max(np.abs(v[tt >= at + 2.5])) < 0.25  # stopped (then the hold point's roll-back)
-    assert np.max(np.abs(rec["p"][tt >= at] - np.interp(at, tt, rec["p"]))) < 1.0
+    # the hold point never moves back and stops moving once the robot has stopped, although
+    # the hands still push; the robot stops within its lean limit and stays near where it stopped
+    after = tt >= at
+    p_ref, p = rec["p_ref"][after], rec["p"][after] - np.interp(at, tt, rec["p"])
+    assert np.all(np.diff(p_ref) >= 0.0), np.diff(p_ref).min()
+    assert np.all(p_ref[tt[after] >= at + 3.0] == p_ref[-1])
+    assert 0.3 < p.max() < 0.85  # 0.73 m: from 0.585 m/s, braking against the push
+    assert p.max() - np.min(p[np.argmax(p):]) < 0.2  # roll-back towards the walker (was 0.6 m)
+    assert np.max(np.abs(v[tt >= at + 4.0])) < 0.12  # stopped (was 0.24 m/s rolling back)
     assert _balanced(rec)
     assert np.max(np.abs(rec["v_left"][tt >= at + 1.0])) > 0  # motors on: balancing
 

@@ -68,6 +68,7 @@ class CascadeCore:
         self.pitch_to_accel = float(pitch_to_accel_mps2)
         self.lever = float(momentum_lever_m)
         self._od = None
+        self._wheels = True
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], design_cfg=None, balance_controller=None,
@@ -91,10 +92,12 @@ class CascadeCore:
         for c in (self.balance, self.velocity, self.position, self.odom):
             c.reset(batch)
         self._od = None
+        self._wheels = True  # this sample's odometry came from the wheel angles
 
     def odometry(self, psi, dpsi, phi, dphi, enc_l, enc_r, denc_l, denc_r) -> OdomState:
         """Phase 1 of sample k: IMU (psi, dpsi, phi, dphi) + wheels -> odometry (for /odom)."""
         self._od = self.odom.step(psi, dpsi, phi, dphi, enc_l, enc_r, denc_l, denc_r)
+        self._wheels = True
         return self._od
 
     def odometry_without_wheels(self, psi, dpsi, phi, dphi) -> OdomState:
@@ -104,22 +107,26 @@ class CascadeCore:
         bring the robot to a controlled stop while the encoders are stale."""
         self._od = self.odom.step_without_wheels(psi, dpsi, phi, dphi, self.pitch_to_accel,
                                                  self.velocity.integ, self.dt, self.lever)
+        self._wheels = False
         return self._od
 
     def step(self, v_ff=0.0, e_p=0.0, walker_release=True) -> CascadeOutput:
         """Phase 2 of sample k: motion command -> V_psi (uses the odometry of phase 1).
 
         walker_release: False while the command is the supervisor's stop ramp
-        (safety.walk_override): the walker may still push, so a walk that ends then neither
-        moves the hold point to where the robot can stop nor drops the lean learnt against the
-        push (cores/position.py, cores/velocity.py)."""
+        (safety.walk_override): the walker may still push, so a walk that ends then keeps the
+        lean learnt against the push (cores/velocity.py). The hold point still moves ahead to
+        where the robot can stop (cores/position.py; left where the ramp ends, it lay 0.5 m
+        behind the robot, which then rolled back that far towards the walker), unless the
+        speed is the pitch-carried estimate of stale encoders: that open-loop estimate drifts,
+        and a hold point that follows it let the robot run away (0.6 m/s within 6 s)."""
         od = self._od
         if od is None:
             raise ParamError("cascade: step() before odometry() of this sample")
         self._od = None
         w = od.v + self.lever * od.pitch_rate if self.lever else od.v
         if self.loops == "position":
-            v_ref = self.position.step(od.s, v_ff, e_p, w, walker_release)
+            v_ref = self.position.step(od.s, v_ff, e_p, w, walker_release or self._wheels)
         else:
             v_ref = v_ff + 0.0 * od.s
         if self.loops == "balance":

@@ -283,7 +283,7 @@ class SafetySupervisorNode(ShellNode):
         return {"state": s.state.value, "reason": s.reason,
                 "transitions_total": s.transitions_total, "join.fired": self.join.fired,
                 "join.dropped": self.join.dropped, "join.late": self.join.late,
-                "estop": int(self.estop_topic or self.estop_latch)}
+                "estop": int(self.estop_topic or self.estop_pressed or self.estop_latch)}
 
 
 def main(args=None) -> int:
