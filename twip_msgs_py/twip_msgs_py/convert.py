@@ -212,6 +212,11 @@ def joints_from_msg(msg: JointState, key: str, require=("position",),
     return JointSample(ns, names, out["position"], out["velocity"], out["effort"])
 
 
+# /joint_states sanity bounds: 200 rad/s is 30 m/s on the 0.1524 m wheel (Table 1), 1e9 rad of
+# unwrapped angle 150 000 km of travel: anything beyond is a fault, not a reading
+WHEEL_JOINT_LIMITS = {"position": 1e9, "velocity": 200.0}
+
+
 MAX_VOLTAGE = 24.0  # sanity bound: above the 22.2 V battery pack of Section 2 nothing is real
 
 

@@ -11,6 +11,7 @@ import math
 import os
 import sys
 import time
+import traceback
 from typing import Any, Callable, Optional, Sequence
 
 import rclpy
@@ -375,12 +376,29 @@ class ShellNode(Node):
                 self.last_error = str(e)
                 self.get_logger().warning(f"rejected: {e}", throttle_duration_sec=1.0)
                 return
-            handle(value)
+            try:
+                handle(value)
+            except Exception as e:  # noqa: BLE001  one bad sample must not end the node
+                self._handler_error(key, e)
 
         sub = self.create_subscription(t.msg_class(), t.name, _cb, qos_profile(t))
         if required:
             self._subs[key] = sub
         return sub
+
+    def _handler_error(self, key: str, e: Exception) -> None:
+        """A message that passed its checks but failed in the node's handler (e.g. a value
+        that overflows downstream): counted as ``KEY.handler_errors``, /diagnostics ERROR, the
+        first one per topic logged with its traceback; the node keeps running."""
+        name = f"{key}.handler_errors"
+        first = name not in self.counts
+        self.count(name)
+        self.last_error = f"{contract.topic(key).name}: {type(e).__name__}: {e}"
+        if first:
+            self.get_logger().error(f"handling a message failed (counted in {name}; the node "
+                                    f"keeps running):\n{traceback.format_exc()}")
+        else:
+            self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
 
     def count(self, name: str, n: int = 1) -> None:
         self.counts[name] = self.counts.get(name, 0) + n
@@ -397,7 +415,9 @@ class ShellNode(Node):
         values["ready"] = int(self.started or self.ready())
         values.update(self.diagnostics_values())
         rejected = sum(v for k, v in self.counts.items() if k.endswith(".rejected"))
-        if self.missed_deadlines or rejected:
+        if any(v for k, v in self.counts.items() if k.endswith(".handler_errors")):
+            level, message = DiagnosticStatus.ERROR, self.last_error
+        elif self.missed_deadlines or rejected:
             level, message = DiagnosticStatus.WARN, (self.last_error or "missed deadlines")
         else:
             level, message = DiagnosticStatus.OK, "ok"

@@ -44,7 +44,8 @@ class Cascade(ShellNode):
         self.stage = Stage(self)
         self.subscribe("imu", cv.imu_from_msg, lambda s: self._sensor("imu", s))
         self.subscribe("joint_states", lambda m, **kw: cv.joints_from_msg(
-            m, "joint_states", require=("position", "velocity"), **kw),
+            m, "joint_states", require=("position", "velocity"), limits=cv.WHEEL_JOINT_LIMITS,
+            **kw),
             lambda s: self._sensor("joint_states", s))
         self.subscribe("intent", cv.intent_from_msg, self._intent)
         self.count("wheels.missing", 0)

@@ -49,13 +49,28 @@ def safety_config() -> dict:
         raise ConfigError(f"{NAME}: {path}: no section {NAME!r} ({e})") from None
 
 
-def state_from_msg(msg) -> dict:
-    """/safety/state -> {"stamp_ns", "state", "motors_enabled", ...} (values typed back)."""
+# what the consumers of /safety/state read (mixer: the gate; cascade, steering: the stop ramp)
+DECISION_BOOLS = ("motors_enabled", "stop_request", "estop")
+DECISION_NUMBERS = ("v_ff", "yaw_rate_ff", "imu_age_s", "encoder_age_s", "force_age_s")
+
+
+def state_from_msg(msg, now_ns=None, max_future=None) -> dict:
+    """/safety/state -> {"stamp_ns", "state", "motors_enabled", ...} (values typed back).
+
+    The decision gates the motors, so it is checked like any input: a known ``state``, the
+    flags True/False (not 1 or "yes"), the walk command finite, the ages numbers (inf: never
+    received), and with ``now_ns`` the stamp at most ``max_future`` s ahead (a decision stamped
+    far ahead would otherwise stay the newest one for good). Raises ContractError naming the
+    key and the value."""
     d = cv.diagnostics_from_msg(msg)
+    name = "/safety/state"
     if NAME not in d:
-        raise cv.ContractError(f"/safety/state: no status named {NAME!r}: {sorted(d)}")
+        raise cv.ContractError(f"{name}: no status named {NAME!r}: {sorted(d)}")
     out = {"stamp_ns": cv.stamp_to_ns(msg.header.stamp)}
-    for k, v in d[NAME].items():
+    if now_ns is not None and max_future is not None:
+        cv.check_stamp("safety_state", out["stamp_ns"], now_ns, math.inf, max_future)
+    raw = d[NAME]
+    for k, v in raw.items():
         if v in ("True", "False"):
             out[k] = v == "True"
         else:
@@ -63,7 +78,23 @@ def state_from_msg(msg) -> dict:
                 out[k] = float(v) if any(c in v for c in ".ei") else int(v)
             except ValueError:
                 out[k] = v
+    if out.get("state") not in _STATES:
+        raise cv.ContractError(f"{name}: state={raw.get('state')!r}: not one of "
+                               f"{sorted(_STATES)}")
+    for k in DECISION_BOOLS:
+        if not isinstance(out.get(k), bool):
+            raise cv.ContractError(f"{name}: {k}={raw.get(k)!r}: expected True or False")
+    for k in DECISION_NUMBERS:
+        v = out.get(k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+            raise cv.ContractError(f"{name}: {k}={raw.get(k)!r}: expected a number")
+    for k in ("v_ff", "yaw_rate_ff"):
+        if not math.isfinite(out[k]):
+            raise cv.ContractError(f"{name}: {k}={raw[k]!r}: expected a finite number")
     return out
+
+
+_STATES = frozenset(s.value for s in State)
 
 
 def _level(out) -> int:

@@ -1,0 +1,141 @@
+"""What a node does with input that is well-formed on the wire but wrong.
+
+- /safety/state gates the motors: ``state_from_msg`` refuses a decision whose keys the mixer,
+  cascade and steering read are missing, mistyped, non-finite, or stamped far ahead.
+- /joint_states beyond the physical bounds is refused before the odometry sees it.
+- A message that passes its checks but fails in a node's handler is counted
+  (``KEY.handler_errors``, /diagnostics ERROR, the traceback logged once) and the node keeps
+  running: a real process over real DDS (tests/failing_handler_node.py).
+"""
+import math
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+
+from twip_control.nodes.supervisor import NAME, state_from_msg
+from twip_msgs_py import contract
+from twip_msgs_py import convert as cv
+
+HERE = pathlib.Path(__file__).resolve().parent
+GOOD = {"state": "balancing", "motors_enabled": True, "stop_request": False, "estop": False,
+        "v_ff": 0.25, "yaw_rate_ff": 0.0, "imu_age_s": 0.0, "encoder_age_s": 0.025,
+        "force_age_s": math.inf, "reason": "engaged", "sample": 4}
+
+
+def _msg(stamp_ns=100_000_000, **changes):
+    values = dict(GOOD)
+    for k, v in changes.items():
+        if v is None:
+            values.pop(k)
+        else:
+            values[k] = v
+    return cv.diagnostics_to_msg(stamp_ns, NAME, DiagnosticStatus.OK, "balancing: engaged",
+                                 values)
+
+
+def test_a_good_decision_reads_back_typed():
+    d = state_from_msg(_msg())
+    assert d["stamp_ns"] == 100_000_000 and d["state"] == "balancing"
+    assert d["motors_enabled"] is True and d["estop"] is False and d["sample"] == 4
+    assert d["v_ff"] == 0.25 and d["force_age_s"] == math.inf
+
+
+@pytest.mark.parametrize("changes, words", [
+    ({"motors_enabled": None}, "motors_enabled=None: expected True or False"),
+    ({"motors_enabled": 1}, "motors_enabled='1': expected True or False"),
+    ({"estop": "yes"}, "estop='yes'"),
+    ({"state": "armd"}, "state='armd': not one of"),
+    ({"state": None}, "state=None"),
+    ({"v_ff": math.nan}, "v_ff='nan'"),
+    ({"v_ff": math.inf}, "v_ff='inf': expected a finite number"),
+    ({"yaw_rate_ff": "fast"}, "yaw_rate_ff='fast': expected a number"),
+    ({"imu_age_s": math.nan}, "imu_age_s='nan'"),
+    ({"encoder_age_s": None}, "encoder_age_s=None"),
+])
+def test_a_decision_with_a_bad_value_is_refused_naming_it(changes, words):
+    with pytest.raises(cv.ContractError, match="/safety/state") as e:
+        state_from_msg(_msg(**changes))
+    assert words in str(e.value)
+
+
+def test_a_decision_stamped_far_ahead_is_refused_one_period_ahead_is_not():
+    now = 1_000_000_000
+    assert state_from_msg(_msg(now + 25_000_000), now_ns=now, max_future=0.05)["state"]
+    with pytest.raises(cv.ContractError, match="ahead of now"):
+        state_from_msg(_msg(now + 10**18), now_ns=now, max_future=0.05)
+
+
+def test_a_status_of_another_node_is_not_a_decision():
+    msg = cv.diagnostics_to_msg(0, "mixer", DiagnosticStatus.OK, "ok", GOOD)
+    with pytest.raises(cv.ContractError, match="no status named 'safety_supervisor'"):
+        state_from_msg(msg)
+
+
+def test_joint_states_beyond_the_physical_bounds_are_refused():
+    ok = cv.joints_to_msg("joint_states", 0, position=(1.0, 2.0), velocity=(150.0, -150.0))
+    assert cv.joints_from_msg(ok, "joint_states", require=("position", "velocity"),
+                              limits=cv.WHEEL_JOINT_LIMITS).velocity == (150.0, -150.0)
+    bad = cv.joints_to_msg("joint_states", 0, position=(1.0, 2.0), velocity=(1e308, 0.0))
+    with pytest.raises(cv.ContractError, match=r"velocity\[0\]"):
+        cv.joints_from_msg(bad, "joint_states", require=("position", "velocity"),
+                           limits=cv.WHEEL_JOINT_LIMITS)
+
+
+def test_a_failing_handler_is_counted_and_the_node_keeps_running():
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Bool
+
+    from twip_msgs_py.qos import qos_profile
+    proc = subprocess.Popen([sys.executable, str(HERE / "failing_handler_node.py")],
+                            env=dict(os.environ), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    diag = {}
+    try:
+        node = rclpy.create_node("failing_handler_probe", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        t = contract.topic("estop")
+        pub = node.create_publisher(Bool, t.name, qos_profile(t))
+        td = contract.topic("diagnostics")
+
+        def on_diag(m):
+            for st in m.status:
+                if st.name == "failing_handler":
+                    diag.update(level=st.level, message=st.message,
+                                **{kv.key: kv.value for kv in st.values})
+        node.create_subscription(td.msg_class(), td.name, on_diag, qos_profile(td))
+
+        def until(cond, what, timeout=30.0):
+            t0 = time.monotonic()
+            while not cond():
+                assert proc.poll() is None, f"the node died waiting for {what}"
+                assert time.monotonic() - t0 < timeout, f"timed out waiting for {what}: {diag}"
+                ex.spin_once(timeout_sec=0.05)
+
+        until(lambda: "handled" in diag and pub.get_subscription_count() > 0, "the node")
+        for data in (True, False, True, False):  # two failures, two good messages
+            pub.publish(Bool(data=data))
+            until(lambda: int(diag.get("estop.received", 0)) >= 1, "the first message")
+            time.sleep(0.05)
+        until(lambda: diag.get("handled") == "2" and diag.get("estop.handler_errors") == "2",
+              "both good messages handled after both failures")
+        assert diag["level"] == DiagnosticStatus.ERROR
+        assert "/safety/estop: OverflowError: a value the handler cannot use" in diag["message"]
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+        out = proc.communicate(timeout=20)[0]
+    assert proc.returncode in (0, -signal.SIGINT), out
+    assert out.count("Traceback") == 1, out  # the first failure with its stack, then one line
+    assert "counted in estop.handler_errors; the node keeps running" in out
