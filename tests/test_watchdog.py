@@ -38,6 +38,16 @@ def test_stale_or_out_of_order_stamp_is_refused():
     assert wd.counters.rejected_out_of_order == 1 and wd.output(1.01) == (1.0, 1.0)
 
 
+def test_a_stamped_command_ages_from_its_stamp_not_its_arrival():
+    wd = CommandWatchdog(timeout=0.1)
+    assert wd.feed(1.09, (1.0, 1.0), stamp=1.0)  # arrived 90 ms late: 10 ms left
+    assert wd.output(1.1) == (1.0, 1.0)
+    assert wd.output(1.1001) == (0.0, 0.0)  # counted from arrival it would last to 1.19
+    # a stamp ahead of the arrival (the node clock lags /clock) gains nothing: from arrival
+    assert wd.feed(2.0, (2.0, 2.0), stamp=2.5)
+    assert wd.output(2.1) == (2.0, 2.0) and wd.output(2.1001) == (0.0, 0.0)
+
+
 def test_clock_running_backwards_counts_as_expired():
     wd = CommandWatchdog(timeout=0.1)
     wd.feed(5.0, (1.0, 2.0))

@@ -68,11 +68,14 @@ class CommandWatchdog:
         return True
 
     def fresh(self, now: float) -> bool:
-        """A command arrived within the timeout (a clock that ran backwards counts as expired)."""
-        if self._fed_at is None:
+        """The held command is at most ``timeout`` old: counted from its stamp when it had one
+        (a command that arrived 90 ms late has 10 ms left, as ros2_controllers count a
+        command's age from its header), from its arrival otherwise or when the stamp lies
+        ahead of the arrival. A clock that ran backwards past the arrival counts as expired."""
+        if self._fed_at is None or now < self._fed_at:
             return False
-        age = now - self._fed_at
-        return 0.0 <= age <= self.timeout + _EPS
+        born = self._fed_at if self._stamp is None else min(self._stamp, self._fed_at)
+        return now - born <= self.timeout + _EPS
 
     def output(self, now: float) -> tuple:
         """The last command if fresh, else zeros (and a trip is counted once per expiry)."""
