@@ -3,6 +3,7 @@
 - /safety/state gates the motors: ``state_from_msg`` refuses a decision whose keys the mixer,
   cascade and steering read are missing, mistyped, non-finite, or stamped far ahead.
 - /joint_states beyond the physical bounds is refused before the odometry sees it.
+- /goal_pose stamped beyond max_future is refused (it would wait for its sample for good).
 - A message that passes its checks but fails in a node's handler is counted
   (``KEY.handler_errors``, /diagnostics ERROR, the traceback logged once) and the node keeps
   running: a real process over real DDS (tests/failing_handler_node.py).
@@ -139,3 +140,16 @@ def test_a_failing_handler_is_counted_and_the_node_keeps_running():
     assert proc.returncode in (0, -signal.SIGINT), out
     assert out.count("Traceback") == 1, out  # the first failure with its stack, then one line
     assert "counted in estop.handler_errors; the node keeps running" in out
+
+
+def test_a_goal_stamped_far_ahead_is_refused_an_old_one_is_not():
+    from twip_control.nodes.handrail_intent import parse_goal
+    now = 30_000_000_000
+    q = cv.pitch_yaw_to_quat(0.0, 0.5)
+    old = cv.goal_to_msg(0, 1.0, 2.0, 0.5)
+    assert parse_goal(old, now, 0.05)[:3] == (0, 1.0, 2.0)
+    ahead = cv.goal_to_msg(now + 25_000_000, 1.0, 2.0, 0.5)  # /clock lags by a period: fine
+    assert parse_goal(ahead, now, 0.05)[3] == pytest.approx(cv.quat_to_pitch_yaw(q)[1])
+    wall = cv.goal_to_msg(1_765_000_000 * 10**9, 1.0, 2.0, 0.5)  # wall clock into sim time
+    with pytest.raises(cv.ContractError, match="/goal_pose: stamp .* ahead of now"):
+        parse_goal(wall, now, 0.05)
