@@ -85,6 +85,67 @@ def test_velocity_loop_limit_and_back_calculation():
     assert out < math.radians(3.0)  # leaves the limit at once when the error goes away
 
 
+def test_velocity_loop_back_calculation_fixed_point_and_speed_filter():
+    # kp = 0.16, ki = 0.1, T_t = 0.15 s (config/control.yaml; T_t != kp/ki = 1.6 s). While a
+    # sustained error e saturates psi_ref at the limit, back-calculation stops the integrator
+    # where its input vanishes: ki e + (lim - (kp e + I)) / T_t = 0, i.e.
+    # I* = lim + T_t ki e - kp e (here below 0: the lean the loop unlearns)
+    kp, ki, tt, dt, lim, e = 0.16, 0.1, 0.15, 0.025, math.radians(3.0), 0.5
+    fixed = lim + tt * ki * e - kp * e
+    assert kp * e + fixed > lim  # still saturated at the fixed point
+    v = VelocityLoop(kp, ki, dt, lim, tt)
+    for _ in range(400):  # 10 s; the integrator contracts by 1 - dt/T_t = 5/6 per sample
+        out = v.step(e, 0.0)
+        assert out == lim
+    assert v.integ == pytest.approx(fixed, abs=1e-12)
+    # the error goes away: psi_ref = kp 0 + I*, strictly inside the limit at once, and stays
+    out = v.step(0.0, 0.0)
+    assert out == pytest.approx(fixed, abs=1e-12) and -lim < out < lim
+    assert v.step(0.0, 0.0) == pytest.approx(fixed, abs=1e-12)
+    # the speed low-pass (speed_filter_tc_s = 0.2 s): first sample taken as is, then
+    # v_f += alpha (v - v_f), alpha = dt / (tc + dt) = 1/9; with ki = 0, psi_ref = -kp v_f
+    tc = 0.2
+    alpha = dt / (tc + dt)
+    assert alpha == pytest.approx(1.0 / 9.0)
+    f = VelocityLoop(kp, 0.0, dt, 1.0, tt, speed_filter_tc_s=tc)
+    speeds = [0.2] + [0.0] * 10 + [0.5] * 10
+    want, vf = [], None
+    for k, sp in enumerate(speeds):
+        vf = sp if k == 0 else vf + alpha * (sp - vf)
+        want.append(-kp * vf)
+    got = [f.step(0.0, sp) for sp in speeds]
+    assert got[0] == pytest.approx(-kp * 0.2, abs=1e-15)
+    assert got[1:11] == [pytest.approx(-kp * 0.2 * (8.0 / 9.0) ** k, abs=1e-15)
+                         for k in range(1, 11)]
+    assert got == [pytest.approx(w, abs=1e-15) for w in want]
+    assert VelocityLoop(kp, 0.0, dt, 1.0, tt).step(0.0, 0.3) == pytest.approx(-kp * 0.3)  # 0: off
+
+
+def test_velocity_loop_hold_keeps_psi_ref_and_the_integrator():
+    kp, ki, dt, lim, tt = 0.16, 0.1, 0.025, math.radians(3.0), 0.15
+    v = VelocityLoop(kp, ki, dt, lim, tt)
+    for _ in range(3):
+        out = v.step(0.2, 0.0)
+    # psi_ref = kp e + I (I before this sample's update); I grows by dt ki e per sample
+    assert out == pytest.approx(kp * 0.2 + 2 * dt * ki * 0.2, abs=1e-15)
+    assert v.integ == pytest.approx(3 * dt * ki * 0.2, abs=1e-15)
+    held_ref, held_i = v.psi_ref, v.integ
+    for v_ref, speed in ((-0.3, 0.1), (1.0, -1.0), (0.0, 0.0)):  # very different errors
+        assert v.step(v_ref, speed, hold=True) == held_ref
+        assert v.psi_ref == held_ref and v.integ == held_i
+    out = v.step(0.2, 0.0)  # released: goes on from the held integrator
+    assert out == pytest.approx(kp * 0.2 + held_i, abs=1e-15)
+    assert v.integ == pytest.approx(held_i + dt * ki * 0.2, abs=1e-15)
+    # batch: a mask holds only its plants
+    vb = VelocityLoop(kp, ki, dt, lim, tt, batch=2)
+    vb.step(np.array([0.2, 0.2]), np.zeros(2))
+    r0, i0 = vb.psi_ref.copy(), vb.integ.copy()
+    out = vb.step(np.array([-0.2, -0.2]), np.zeros(2), hold=np.array([True, False]))
+    assert out[0] == r0[0] and vb.integ[0] == i0[0]
+    assert out[1] == pytest.approx(kp * -0.2 + i0[1], abs=1e-15)  # inside the limit
+    assert vb.integ[1] == pytest.approx(i0[1] + dt * ki * -0.2, abs=1e-15)
+
+
 def test_velocity_loop_integrates_to_the_balance_point():
     v = VelocityLoop(0.0335, 0.0335, 0.025, math.radians(3.0), 1.0)
     # a plant whose speed grows with (psi_ref - 1 deg): v' = 5 (psi_ref - bp)
@@ -226,6 +287,30 @@ def test_goto_planner_turns_first_then_drives():
     assert c.v == pytest.approx(0.2) and abs(c.yaw_rate) < 1e-9  # slew-limited, saturated
     c = g.step(1.05, 1.05, math.pi / 4, 1.0, 1.0, math.pi / 4)  # passed it: arrived, back up
     assert g.arrived and c.v < 0.2
+    vs = [0.2, c.v]
+    for _ in range(200):  # held there: the speed slews (0.1 m/s^2) to kd * along < 0
+        c = g.step(1.05, 1.05, math.pi / 4, 1.0, 1.0, math.pi / 4)
+        vs.append(c.v)
+    along = -0.05 * math.sqrt(2.0)  # the goal 7 cm behind, along the heading
+    assert c.v == pytest.approx(0.5 * along, abs=1e-12) and c.v < 0.0
+    assert np.diff(vs)[:90] == pytest.approx(-0.1 * 0.025, abs=1e-12)
+    assert c.heading_error == 0.0 and c.yaw_rate == 0.0  # goal heading held: no turning round
+    # farther behind (0.42 m, within 3 radii): still backing up, at the speed limit
+    for _ in range(200):
+        c = g.step(1.3, 1.3, math.pi / 4, 1.0, 1.0, math.pi / 4)
+    assert g.arrived and c.v == pytest.approx(-0.2, abs=1e-12)
+    # hysteresis: latched until the goal is farther than 3 radii (0.6 m)
+    c = g.step(0.5, 1.0, math.pi / 4, 1.0, 1.0, math.pi / 4)  # 0.5 m away, bearing 0
+    assert g.arrived and c.heading_error == 0.0  # still the goal heading
+    c = g.step(0.35, 1.0, math.pi / 4, 1.0, 1.0, math.pi / 4)  # 0.65 m away: un-latched
+    assert not g.arrived
+    assert c.heading_error == pytest.approx(-math.pi / 4, abs=1e-12)  # the bearing again
+    assert c.yaw_rate == pytest.approx(-math.radians(60.0), abs=1e-12)  # sat(3 e_h)
+    # a fresh planner more than 3 radii past the goal does not latch: it turns round
+    g2 = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 0.025)
+    c = g2.step(1.5, 1.5, math.pi / 4, 1.0, 1.0, math.pi / 4)
+    assert not g2.arrived and abs(c.heading_error) == pytest.approx(math.pi, abs=1e-12)
+    assert c.v == 0.0
 
 
 def test_config_errors_name_the_key():
@@ -249,6 +334,72 @@ def test_cascade_phases_must_alternate():
     cas.odometry(0.01, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0)
     out = cas.step(0.0)
     assert out.v_ref == 0.0 and out.p == 0.0 and abs(out.v_psi) <= 5.0
+    with pytest.raises(ParamError, match="before odometry"):
+        cas.step(0.0)  # each step needs its own sample's odometry
+    cas.odometry(0.01, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0)
+    assert abs(cas.step(0.0).v_psi) <= 5.0
+
+
+def _gated_run(gate_deg, pitches, v_ff=0.1):
+    """A velocity-loop cascade (w = 0: wheels and pitch rate still) fed ``pitches``; per sample
+    (was the balance voltage saturated after the previous sample, psi_ref, integrator)."""
+    cas = CC.build_cascade(CC.load_control_config(
+        overrides={"cascade": {"outer_gate_deg": gate_deg, "loops": "velocity"}}))
+    rows = []
+    for p in pitches:
+        lti = cas.balance.lti
+        sat_before = lti.u != lti.u_sat
+        cas.odometry(p, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        o = cas.step(v_ff)
+        rows.append((sat_before, o.psi_ref, cas.velocity.integ))
+    return cas, rows
+
+
+def test_outer_gate_holds_psi_ref_while_the_balance_loop_saturates():
+    # cores/cascade.py: with outer_gate_deg > 0 the velocity loop holds psi_ref and its
+    # integrator while V_psi saturated (previous sample) or |psi_ref - psi| > gate
+    v_ff = 0.1
+    pitches = [0.0] * 3 + [math.radians(-12.0)] * 20 + [0.0] * 15  # a lean saturates V_psi
+    cas, rows = _gated_run(89.0, pitches, v_ff)  # angle gate never trips here: saturation only
+    kp, ki, dt = cas.velocity.kp, cas.velocity.ki, cas.dt
+    ref, integ, held = 0.0, 0.0, 0
+    for k, (sat_before, psi_ref, i) in enumerate(rows):
+        if sat_before:  # held: exactly the previous values
+            held += 1
+            assert psi_ref == ref and i == integ, k
+        else:  # e = v_ff (w = 0): psi_ref = kp e + I, I += dt ki e (far inside the limit)
+            assert psi_ref == pytest.approx(kp * v_ff + integ, abs=1e-15), k
+            assert i == pytest.approx(integ + dt * ki * v_ff, abs=1e-15), k
+            integ = i
+        ref = psi_ref
+    assert held >= 8 and not rows[-1][0]
+    assert rows[-1][2] > rows[-2][2] and rows[-1][1] > rows[-2][1]  # released again
+    # gate 0 (off): the same run integrates on every sample, saturated or not
+    cas0, rows0 = _gated_run(0.0, pitches, v_ff)
+    assert sum(r[0] for r in rows0) >= 8
+    assert [r[2] for r in rows0] == [pytest.approx((k + 1) * dt * ki * v_ff, abs=1e-15)
+                                     for k in range(len(pitches))]
+
+
+def test_outer_gate_holds_psi_ref_while_the_pitch_is_far_from_it():
+    v_ff, gate = 0.1, 0.5
+    cas, _ = _gated_run(0.0, [0.0])
+    ref0 = cas.velocity.kp * v_ff  # first psi_ref: 0.92 deg, beyond the 0.5 deg gate from 0
+    assert math.degrees(ref0) > gate
+    near = ref0 - math.radians(0.3)  # within the gate of it
+    pitches = [0.0] * 5 + [near] * 10
+    cas, rows = _gated_run(gate, pitches, v_ff)
+    kp, ki, dt = cas.velocity.kp, cas.velocity.ki, cas.dt
+    assert not any(r[0] for r in rows)  # V_psi never saturates: the angle alone holds
+    assert rows[0][1] == pytest.approx(ref0, abs=1e-15)
+    for k in range(1, 5):  # |psi_ref - 0| > gate: held
+        assert rows[k][1] == rows[0][1] and rows[k][2] == rows[0][2]
+    integ = rows[0][2]
+    for k in range(5, len(pitches)):  # the pitch within the gate of psi_ref: released
+        assert abs(rows[k - 1][1] - near) < math.radians(gate)
+        assert rows[k][1] == pytest.approx(kp * v_ff + integ, abs=1e-15)
+        assert rows[k][2] == pytest.approx(integ + dt * ki * v_ff, abs=1e-15)
+        integ = rows[k][2]
 
 
 def test_velocity_loop_regulates_the_momentum_speed():

@@ -80,9 +80,52 @@ def test_batch_is_bit_identical_to_scalar(K_psi):
 
 
 def test_steering_controller_runs_with_anti_windup():
+    """The delivered steering controller is stable (every pole inside the unit circle), so
+    ``prepare`` freezes nothing (k = 0) and plain clamping does not wind up either: under a
+    sustained saturating error both states converge, each to its own fixed point, computed here
+    by hand. 'none' keeps the unclamped controller's state, (I - A)^-1 B e; 'observer' runs
+    x+ = A x + B e + L (u_sat - u), so its state is the fixed point of the observer driven
+    by the applied voltage, (I - A + L C)^-1 ((B - L D) e + L u_sat). Once the error is small
+    again the runner is unsaturated and is exactly the linear controller, so its output joins
+    that of the unclamped controller (fed the same error) as fast as A's modes decay."""
     K = steering_controller()
     A, B, C, D, L, k = prepare(K.A, K.B, K.C, K.D, "observer")
     run = SaturatedLTI(A, B, C, D, K.dt, 5.0, L, n_freeze=k)
     for _ in range(2000):
         assert abs(run.step(1.0)) <= 5.0
     assert run.state_norm < 1e3
+    n = K.A.shape[0]
+    assert k == 0 and max(abs(np.linalg.eigvals(K.A))) < 0.75  # stable: nothing to freeze
+    big, small, n_big, n_small = 10.0, 0.01, 2000, 400
+    e = np.r_[np.full(n_big, big), np.full(n_small, small)]
+    plain = _plain(K, e)  # the unclamped controller, never saturated
+    dc = float((K.C @ np.linalg.solve(np.eye(n) - K.A, K.B) + K.D)[0, 0])
+    assert plain[-1] == pytest.approx(dc * small, rel=1e-9)
+    x_end, u_out = {}, {}
+    for method in ("observer", "none"):
+        A, B, C, D, L, k = prepare(K.A, K.B, K.C, K.D, method)
+        run = SaturatedLTI(A, B, C, D, K.dt, 5.0, L, n_freeze=k)
+        got, raw = [], []
+        for i, ek in enumerate(e):
+            got.append(run.step(ek))
+            raw.append(run.u)
+            if i == n_big - 1:
+                x_end[method] = run.x
+        got, raw = np.array(got), np.array(raw)
+        l, c, b, d = L[:, 0], C[0], B[:, 0], float(D[0, 0])
+        if method == "observer":
+            # saturated on every sample of the sustained error: u_sat = -5 V throughout
+            assert np.all(got[:n_big] == -5.0) and np.all(raw[:n_big] < -5.0)
+            want = np.linalg.solve(np.eye(n) - A + np.outer(l, c), (b - l * d) * big + l * -5.0)
+        else:
+            want = np.linalg.solve(np.eye(n) - A, b * big)
+        np.testing.assert_allclose(x_end[method], want, rtol=1e-9, atol=1e-9)
+        # error small again: within 2 s (80 samples; A's slowest mode is |z| ~ 0.71) the runner
+        # is unsaturated and its output is the unclamped controller's
+        tail = slice(n_big + 80, None)
+        assert np.all(got[tail] == raw[tail])
+        np.testing.assert_allclose(got[tail], plain[tail], rtol=0, atol=1e-9)
+        u_out[method] = got[-1]
+    # the observer's state is consistent with the applied voltage, not the unclamped one
+    assert np.linalg.norm(x_end["observer"] - x_end["none"]) > 1.0
+    assert u_out["observer"] == pytest.approx(dc * small, rel=1e-9)

@@ -47,6 +47,40 @@ def test_default_target_is_the_tail_mean_and_worst_case():
         MX.table2(t, psi[:-1], t)
 
 
+def test_worst_case_takes_the_larger_value_and_none_is_worst():
+    # psi = b (1 - 10.5 exp(-t/0.3)) deg settles to b: |e| = 10.5 b exp(-t/0.3) <= 0.475 deg
+    # from t = 0.3 ln(10.5 b / 0.475) on, so the run twice as large settles later
+    t = np.linspace(0, 10, 100001)
+    runs = [MX.table2(t, np.radians(b * (1.0 - 10.5 * np.exp(-t / 0.3))), np.zeros_like(t))
+            for b in (1.0, 2.0)]
+    ts = [0.3 * math.log(10.5 * b / MX.BAND_DEG) for b in (1.0, 2.0)]
+    assert [r["psi"]["settling_time_s"] for r in runs] == [pytest.approx(x, abs=2e-4) for x in ts]
+    for order in (runs, runs[::-1]):
+        w = MX.worst_case(order)
+        assert w["psi"]["settling_time_s"] == pytest.approx(ts[1], abs=2e-4)
+        assert w["psi"]["settling_time_s"] == runs[1]["psi"]["settling_time_s"]
+        assert w["psi"]["mae_deg"] == max(r["psi"]["mae_deg"] for r in runs)
+        assert w["psi"]["mae_deg"] == runs[1]["psi"]["mae_deg"] > runs[0]["psi"]["mae_deg"]
+    # a run that never settles has settling_time_s, mae and rmse None: "None counts as worst"
+    # (module doc: unavailable values are None), whichever position it has in the list;
+    # the values both runs have are still the larger one
+    t2 = np.linspace(0, 10, 10001)
+    never = MX.table2(t2, np.radians(np.where(t2 < 1, -9.5 + 10.5 * t2, 1.0)),
+                      0.02 * np.sin(2 * math.pi * t2), psi_target=0.0)
+    assert never["psi"]["settling_time_s"] is None and never["position"]["mae_mm"] is None
+    assert never["psi"]["overshoot_deg"] == pytest.approx(1.0)
+    for order in ([runs[0], never], [never, runs[0]]):
+        w = MX.worst_case(order)
+        for grp, key in (("psi", "settling_time_s"), ("psi", "mae_deg"), ("psi", "rmse_deg"),
+                         ("position", "mae_mm"), ("position", "rmse_mm")):
+            assert w[grp][key] is None, (grp, key)
+        assert w["psi"]["overshoot_deg"] == pytest.approx(1.0)  # runs[0] has 0
+        assert w["position"]["overshoot_mm"] == pytest.approx(20.0, rel=1e-6)
+        # rise times by hand: 0.3 ln 9 (runs[0]) and 0.8 * 9.5 / 10.5 (the ramp's): the larger
+        assert runs[0]["psi"]["rise_time_s"] == pytest.approx(0.3 * math.log(9), abs=2e-4)
+        assert w["psi"]["rise_time_s"] == pytest.approx(0.8 * 9.5 / 10.5, abs=2e-3)
+
+
 def test_position_overshoot_is_past_the_hold_point():
     # the recovery rolls the robot 100 mm back, it comes back 11 mm past the hold point and
     # settles 9 mm ahead of it (the shape Table 2 Place 1 describes: 11 mm, MAE 8.9 mm)

@@ -167,6 +167,21 @@ def test_arm_walk_hands_off_controlled_stop(op):
     assert all(x["motors_enabled"] and x["stop_request"] for x in s[3:])  # still balancing
     v2 = [x["v_ff"] for x in s[3:]]
     assert all(b < a for a, b in zip(v2, v2[1:]) if a > 0)  # ramps down at decel_max
+    # the supervisor's limiter (safety/limits.py): from the last walking command down by
+    # decel_max x period each sample, never below 0, until 0 (config/safety.yaml, the node's own)
+    from twip_control.nodes.supervisor import safety_config
+    decel = safety_config()["safety"]["walk_limits"]["decel_max"]
+    assert decel == 0.8
+    step = decel * T_NS * 1e-9
+    v_walk = s[2]["v_ff"]
+    assert v_walk == pytest.approx(v[-1] + 3 * 0.5 * 0.025, abs=1e-12)  # still speeding up
+    n_zero = math.ceil(v_walk / step - 1e-9)  # samples of the ramp to 0
+    assert n_zero > len(v2)  # the ramp outlasts these samples: follow it to the end
+    v2 += [x["v_ff"] for x in op.run(n_zero - len(v2) + 3)]
+    assert v2[0] > 0.0
+    assert v2 == [pytest.approx(max(0.0, v_walk - (i + 1) * step), abs=1e-12)
+                  for i in range(len(v2))]
+    assert v2[n_zero - 2] > 0.0 and v2[n_zero - 1:] == [0.0] * 4
 
 
 def test_estop_topic_and_service_controlled_stop_reset_refused_while_asserted(op):

@@ -97,3 +97,9 @@ def test_supervisor_walk_limits_must_cover_the_intents():
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "yaw_rate_max": 0.5}), intent)
     with pytest.raises(ParamError, match="v_max_backward=0.1 .*walk_backward_limit_mps"):
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "v_max_backward": 0.1}), intent)
+    assert intent["walk_decel_mps2"] == 0.8  # config/control.yaml
+    with pytest.raises(ParamError, match=r"decel_max=0.5 .*walk_decel_mps2 \(0.8 in SI"):
+        check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "decel_max": 0.5}), intent)
+    # equal limits are enough; only a tighter supervisor limit is refused
+    check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "decel_max": 0.8}), intent)
+    check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "decel_max": 1.2}), intent)
