@@ -81,7 +81,8 @@ class Odometry:
         balance-point estimate; docs/model.md "The momentum speed"), so w is integrated and
         v = w - lever_m dpsi (lever_m = 0: v itself, which holds only while dpsi is small);
         the path follows v. Only a bridge for the controlled stop: the error grows with time.
-        Absolute encoders put s right again once they are back."""
+        Absolute encoders put s right again once they are back (s0 is left alone: shifting it
+        by each bridged ds, as until 2026-12-14, counted the bridged distance twice then)."""
         prev = self.state
         if prev is None:
             raise ValueError("odometry: no wheel sample yet to carry on from")
@@ -93,7 +94,6 @@ class Odometry:
         mid = 0.5 * (prev.yaw + yaw)
         c, sn = (np.cos(mid), np.sin(mid)) if is_batch(mid) else (math.cos(mid), math.sin(mid))
         s = prev.s + ds
-        self.s0 = self.s0 - ds  # keeps s continuous if the next sample has wheels again
         st = OdomState(s, v, prev.x + ds * c, prev.y + ds * sn, yaw, dphi, psi, dpsi)
         self.state = st
         return st
