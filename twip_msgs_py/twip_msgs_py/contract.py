@@ -101,7 +101,10 @@ _TOPICS = [
           "Measured right grip force F_r (Eq. 32)."),
     # --- controller path --------------------------------------------------------------------
     Topic("intent", "/handrail/intent", "geometry_msgs/msg/TwistStamped", COMMAND, FRAME_BASE,
-          "linear.x walk speed command m/s, angular.z yaw-rate command rad/s", CONTROL_RATE_HZ,
+          "linear.x walk speed command m/s, angular.z yaw-rate command rad/s; linear.y and "
+          "angular.x are not velocities: the position offset e_p m and the heading offset "
+          "phi_cmd rad (0 from handrail_intent; for a caller that commands a step)",
+          CONTROL_RATE_HZ,
           "handrail_intent", "The walker's intent from Eq. (32)-(33) and M_p, M_phi (Fig. 13b)."),
     Topic("goal", "/goal_pose", "geometry_msgs/msg/PoseStamped", COMMAND, FRAME_ODOM,
           "position m, orientation (yaw) in odom", None, "user / scenario",
