@@ -142,9 +142,19 @@ def test_imu_bias_step_keeps_the_robot_balanced_and_the_supervisor_engaged(nonfa
     rec, info, trans, topics, _ = nonfatal
     sel = (rec["t"] >= 2.0) & (rec["t"] < 5.0)
     assert np.max(np.abs(np.degrees(rec["psi"][sel]))) < 8.0
-    # the loops balance on the biased pitch: the true pitch moves by about the bias
+    # /imu/data carries the bias from 2 s on (the drivers pass it through: the fault is at the
+    # device), the loops balance on the biased pitch
     imu = [m for _, m in topics[contract.topic("imu").name]]
     assert len(imu) >= len(rec["t"]) - 2
+    from twip_msgs_py.convert import quat_to_pitch_yaw
+    t_imu = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in imu])
+    o = [m.orientation for m in imu]
+    pitch = np.array([quat_to_pitch_yaw((q.x, q.y, q.z, q.w))[0] for q in o])
+    err = pitch - np.interp(t_imu, rec["t"], rec["psi"])  # measured - true
+    before, after = (t_imu > 0.5) & (t_imu < 1.0), (t_imu > 2.5) & (t_imu < 5.0)
+    assert abs(np.median(err[before])) < math.radians(0.2), np.degrees(np.median(err[before]))
+    assert np.median(err[after]) == pytest.approx(BIAS, abs=math.radians(0.2)), \
+        np.degrees(np.median(err[after]))
     assert _states_at(trans, 4.9) == "walking", trans
     assert not [x for x in trans if x[2] in ("protective_stop", "fallen")], trans
 
