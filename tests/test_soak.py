@@ -74,8 +74,14 @@ def test_short_soak_is_intact_balanced_and_sampled(tmp_path):
     # balanced through the whole run whenever every deadline was met (a realtime run on a
     # loaded 2-core machine can miss deadlines; then the soak must say so, which it does),
     # and RSS / CPU measured for every node process
-    assert res["balanced"] == (res["max_abs_psi_deg"] < res["fall_angle_deg"])
-    assert res["balanced"] or res["missed_deadlines"] > 0, res["max_abs_psi_deg"]
+    # the figure is the record's own (the true pitch from plant_sim), and the robot must stay
+    # well upright (walking leans ~4 deg) unless more than 1 % of the samples missed their
+    # deadline on this loaded machine
+    psi_deg = np.degrees(np.abs(rec["psi"]))
+    assert res["max_abs_psi_deg"] == pytest.approx(float(np.max(psi_deg)), abs=1e-9)
+    if res["missed_deadlines"] <= 0.01 * res["samples"]:
+        assert res["balanced"] and float(np.max(psi_deg)) < 10.0, (
+            res["max_abs_psi_deg"], res["missed_deadlines"])
     for n in nodes:
         s = res["rss_series"][n]
         assert len(s) >= 10 and all(mb > 10.0 for _, mb in s), (n, s)
