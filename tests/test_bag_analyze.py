@@ -88,10 +88,10 @@ def test_metrics_equal_the_metrics_module_on_the_published_arrays(run):
     res = json.loads(_analyze(bag, "--json", "--source", "measured", "--psi-target", "0.1")
                      .stdout)
     assert res["balance_point_deg"] == 0.1
-    k = _recorded(bag, "imu")
-    if set(_recorded(bag, "odom")) == set(k):  # (else odom is interpolated at the IMU stamps)
-        _close(res["metrics"], table2(a["t"][k], a["psi"][k], _path(a["x_odom"][k], a["yaw"][k]),
-                                      psi_target=math.radians(0.1)))
+    k, ko = _recorded(bag, "imu"), _recorded(bag, "odom")
+    # P along the recorded odometry, at the IMU stamps (interpolated where an /odom was lost)
+    p = np.interp(a["t"][k], a["t"][ko], _path(a["x_odom"][ko], a["yaw"][ko]))
+    _close(res["metrics"], table2(a["t"][k], a["psi"][k], p, psi_target=math.radians(0.1)))
 
 
 def test_many_bags_csv_plots_and_a_truncated_bag(run):
