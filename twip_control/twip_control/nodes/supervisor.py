@@ -26,6 +26,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from std_srvs.srv import Trigger
 
 from twip_control.safety import STOP_POWER_OFF, SafetyStage, State
+from twip_msgs_py import contract
 from twip_msgs_py import convert as cv
 from twip_msgs_py.join import StampJoin
 from twip_msgs_py.node_tools import (ConfigError, ParamSpec, ShellNode, build_core, declare_tree,
@@ -63,7 +64,7 @@ def state_from_msg(msg, now_ns=None, max_future=None) -> dict:
     far ahead would otherwise stay the newest one for good). Raises ContractError naming the
     key and the value."""
     d = cv.diagnostics_from_msg(msg)
-    name = "/safety/state"
+    name = contract.topic("safety_state").name
     if NAME not in d:
         raise cv.ContractError(f"{name}: no status named {NAME!r}: {sorted(d)}")
     out = {"stamp_ns": cv.stamp_to_ns(msg.header.stamp)}
