@@ -98,3 +98,9 @@ def test_walk_assist_bag_gives_the_live_summary_s_walk_figures(tmp_path):
     for k in keys:
         assert got[k] == pytest.approx(live[k], rel=1e-6, abs=1e-6), k
     assert 0.36 <= got["steady_speed_mps"] <= 0.44 and got["stop_distance_m"] < 0.5
+    # the whole run covers every window; a bag that ends inside one says so
+    from twip_bringup.cmd_analyze import _figures_line
+    assert "scenario_windows_cut" not in got
+    cut = analyze(load_run(res.bag, window=(0.0, 16.0)))["metrics"]  # inside "turn" (13.5-17.5)
+    assert cut["scenario_windows_cut"] == ["turn"]
+    assert "from part of the window(s) turn: the bag ends inside them" in _figures_line(cut)

@@ -380,15 +380,23 @@ def scenario_figures(run: dict) -> dict:
     res = offline.Result(sc.name, "bag", 0, run["balance_point_deg"] or 0.0,
                          float(rec["t"][1] - rec["t"][0]), rec, 0.0, windows)
     figs = offline.scenario_figures(res)
-    return {k: figs[k] for k in SCENARIO_FIGURE_KEYS if k in figs}
+    out = {k: figs[k] for k in SCENARIO_FIGURE_KEYS if k in figs}
+    # a bag that ends inside a window gives that window's figures from part of it: say which
+    cut = sorted(k for k, (t0, t1) in sc.windows.items() if k in windows and t1 > rec["t"][-1])
+    if out and cut:
+        out["scenario_windows_cut"] = cut
+    return out
 
 
 def _figures_line(metrics: dict) -> str:
     got = [(k, metrics[k]) for k in SCENARIO_FIGURE_KEYS if k in metrics]
     if not got:
         return ""
+    cut = metrics.get("scenario_windows_cut")
     return "\n  scenario: " + ", ".join(
-        f"{k} {'n/a' if v is None or v != v else f'{v:.4g}'}" for k, v in got)
+        f"{k} {'n/a' if v is None or v != v else f'{v:.4g}'}" for k, v in got) + (
+        f" (from part of the window(s) {', '.join(cut)}: the bag ends inside them)" if cut
+        else "")
 
 
 def csv_row(res: dict) -> dict:
