@@ -143,7 +143,9 @@ def test_robot_mode_system_time_grid_stamps_and_wall_clock_watchdog(tmp_path):
         t_zero = min(t for t, c in list(mcu.commands) if t > t_cmd and not c.enable)
         zero = [c for t, c in list(mcu.commands) if t == t_zero][0]
         assert (zero.v_left, zero.v_right) == (0.0, 0.0)
-        assert 0.09 <= t_zero - t_cmd <= 0.3, t_zero - t_cmd  # 100 ms + at most a period
+        # 100 ms from the command's stamp (the watchdog's age counts from it), which is up to
+        # a period before the command went out; at most a period late
+        assert 0.1 - 0.025 - 0.005 <= t_zero - t_cmd <= 0.3, t_zero - t_cmd
     finally:
         rclpy.shutdown(context=ctx)
         for p in procs:
@@ -420,6 +422,29 @@ def test_watchdog_sends_zero_volts_without_fresh_commands(graph):
     assert (1.0, 1.0) not in [c for cs in g.cmds.values() for c in cs]
     _diag(g, "mcu_bridge", "device_motor_cmd.rejected", lambda v: v >= 1, ">= 1 (stale)")
     _diag(g, "mcu_bridge", "watchdog.trips", lambda v: v >= 1, ">= 1")
+    g.next_k = k0 + 8
+
+
+def test_encoder_counts_beyond_the_frames_int32_are_refused_and_the_emulator_goes_on(graph):
+    """A plant reading the SENSORS frame cannot carry (int32 counts) is a rejected message of
+    device_emulator (counted, logged), not an exception in its handler; the next samples flow."""
+    g = graph
+    k = g.next_k
+    stamp = k * T_NS
+    cv = g.cv
+    pitch, yaw, rates, counts, adc = g.reading(k)
+    g.pub_clock.publish(cv.clock_to_msg(stamp))
+    g.pub_imu.publish(cv.imu_to_msg(stamp, cv.pitch_yaw_to_quat(pitch, yaw), rates,
+                                    key="device_imu"))
+    g.pub_enc.publish(cv.joints_to_msg("device_encoders", stamp, position=(3e9, counts[1])))
+    g.pub_hand.publish(cv.joints_to_msg("device_handrail", stamp, effort=adc))
+    g.wait(lambda: stamp in g.imu, f"the IMU reading of sample {k}")
+    _run_samples(g, range(k + 1, k + 6))
+    assert stamp not in g.enc
+    _diag(g, "device_emulator", "device_encoders.rejected", lambda v: v == 1, "== 1")
+    emu = g.diag["device_emulator"]
+    assert "outside [-2147483647" in emu["last_error"], emu
+    assert not [key for key in emu if key.endswith("handler_errors")], emu
 
 
 def test_twip_devices_emulate_and_probe(tmp_path):

@@ -26,6 +26,46 @@ def test_encoder_wraps_and_differentiates():
         EncoderConverter(0.5, 0.025)
 
 
+def test_encoder_rate_spans_the_periods_since_the_last_accepted_reading():
+    """A lost reading (2 periods) or the two rejected ones of a glitch (3) give the true rate,
+    not 2x or 3x; beyond max_gap_periods the reading re-anchors without a rate."""
+    scale, dt = 2 * math.pi / 4096, 0.025
+    e = EncoderConverter(4096, dt)
+    e.step(100.0, 200.0)
+    s = e.step(130.0, 180.0, 2)  # 15 counts/period; one reading lost in between
+    assert s.rate_l == pytest.approx(15 * scale / dt)
+    assert s.rate_r == pytest.approx(-10 * scale / dt)
+    for _ in range(2):  # a glitch: two impossible counts, rejected without a state change
+        with pytest.raises(DeviceParamError):
+            e.step(4096.0 + 3, 4096.0 + 3)
+    s = e.step(175.0, 150.0, 3)
+    assert s.rate_l == pytest.approx(15 * scale / dt)
+    assert s.rate_r == pytest.approx(-10 * scale / dt)
+    assert s.angle_l == pytest.approx(175 * scale)
+    with pytest.raises(DeviceParamError, match="elapsed periods"):
+        e.step(176.0, 150.0, 0)
+    assert e.step(190.0, 140.0).rate_l == pytest.approx(15 * scale / dt)  # nothing was lost
+    # 5 periods > 4: the unwrap may alias, so no rate; the angle goes on by the nearest difference
+    assert e.step(4000.0, 100.0, 5) is None
+    s = e.step(4010.0, 98.0)
+    assert s.rate_l == pytest.approx(10 * scale / dt) and s.rate_r == pytest.approx(-2 * scale / dt)
+    assert s.angle_l == pytest.approx((190 - 286 + 10) * scale)
+    assert EncoderConverter(4096, dt).step(5.0, 5.0, 9).rate_l == 0.0  # a first reading: rate 0
+
+
+def test_encoder_default_step_is_the_one_period_difference_bit_for_bit():
+    """The offline simulator calls step(l, r): its rates stay exactly d * (scale / dt)."""
+    a, b = EncoderConverter(4096, 1 / 40), EncoderConverter(4096, 1 / 40)
+    rate = (2 * math.pi / 4096) / (1 / 40)
+    for cl, cr in ((7.0, 4000.0), (29.0, 3990.0), (4090.0, 5.0)):
+        s, t = a.step(cl, cr), b.step(cl, cr, 1.0)
+        assert s == t
+    assert s.rate_l == (4090 - 29 - 4096) * rate and s.rate_r == (5 + 4096 - 3990) * rate
+    bat = EncoderConverter(4096, 1 / 40)
+    bat.step(np.array([1.0, 2.0]), np.array([3.0, 4.0]))
+    assert bat.step(np.array([5.0, 2.0]), np.array([3.0, 9.0]), 2).rate_l[0] == 4 * rate / 2
+
+
 def test_encoder_batch_matches_scalar():
     rng = np.random.default_rng(1)
     counts = np.cumsum(rng.integers(-300, 300, (50, 2, 3)), axis=0) % 4096

@@ -136,3 +136,17 @@ def test_mcu_emit_while_unplugged_sends_nothing():
         assert emu.emit() is False
     finally:
         emu.stop()
+
+
+def test_device_emulator_refuses_encoder_counts_beyond_int32_when_parsing():
+    """Refused as a bad message (ContractError: counted, logged), before the SENSORS encoder's
+    int32 check could raise in the handler."""
+    from twip_drivers.nodes.device_emulator import parse_encoders
+    from twip_msgs_py import convert as cv
+    lim = float(2 ** 31 - 1)
+    assert parse_encoders(cv.joints_to_msg("device_encoders", 0, position=(lim, -lim))
+                          ).position == (lim, -lim)
+    mp.encode_sensors(mp.SensorFrame(0, 0, int(lim), int(-lim), 0, 0, 0, 0, 0))  # it fits
+    for bad in (lim + 1, -lim - 1, 3e9):
+        with pytest.raises(cv.ContractError, match="position"):
+            parse_encoders(cv.joints_to_msg("device_encoders", 0, position=(bad, 0.0)))

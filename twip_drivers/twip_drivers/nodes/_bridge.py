@@ -15,6 +15,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from twip_drivers.cores._params import DeviceParamError
+from twip_drivers.cores.stamps import grid_ns  # noqa: F401 (the bridges' grid stamp)
 from twip_msgs_py import convert as cv
 from twip_msgs_py.node_tools import ConfigError, ParamSpec, ShellNode, declare_params
 
@@ -68,11 +69,6 @@ def build_backend(node: ShellNode, factory: Callable, params: dict):
 
 
 GRID_POLL_S = 0.002  # without sim time: how often a bridge checks whether a new period began
-
-
-def grid_ns(now_ns: int, period_ns: int) -> int:
-    """The stamp k * T of the control period that contains ``now_ns``."""
-    return (int(now_ns) // int(period_ns)) * int(period_ns)
 
 
 class BridgeNode(ShellNode):
@@ -142,6 +138,8 @@ class BridgeNode(ShellNode):
                    (self.backend.link.last_error if self.backend is not None else ""))
         if not self.link_ok():
             level, message = DiagnosticStatus.ERROR, f"port closed: {dev_err or 'not opened'}"
+        elif any(v for k, v in self.counts.items() if k.endswith(".handler_errors")):
+            level, message = DiagnosticStatus.ERROR, self.last_error  # as ShellNode reports it
         elif grew:
             level, message = DiagnosticStatus.WARN, f"serial faults: {', '.join(grew)}" + (
                 f"; {dev_err}" if dev_err else "")

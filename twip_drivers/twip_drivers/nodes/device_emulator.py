@@ -30,6 +30,7 @@ from twip_drivers.emulators.bno055 import BodyState, Bno055Emulator, body_state_
 from twip_drivers.emulators.mcu import McuEmulator, McuInputs, inputs_from_device
 from twip_drivers.nodes._bridge import devices_config
 from twip_drivers.serial import bno055_protocol as bp
+from twip_drivers.serial import mcu_protocol as mp
 from twip_msgs_py import contract
 from twip_msgs_py import convert as cv
 from twip_msgs_py.join import StampJoin
@@ -57,6 +58,13 @@ def _specs(cfg: dict):
                   "frames one ~/fault/mcu_corrupt call corrupts", lo=1, hi=1000),
         ParamSpec("seed", g("seed", 0), "seed of the injected garbage", lo=0, hi=2**31 - 1),
     ]
+
+
+def parse_encoders(msg) -> cv.JointSample:
+    """/device/encoders, refused (a ContractError: counted, logged) unless each count fits the
+    SENSORS frame's int32: else encoding the frame raised inside the handler and killed the node."""
+    return cv.joints_from_msg(msg, "device_encoders", require=("position",),
+                              limits={"position": mp.ENC_LIMIT})
 
 
 class HoldingBno055(Bno055Emulator):
@@ -144,8 +152,7 @@ class DeviceEmulator(ShellNode):
         self.mcu.start()
         self.subscribe("device_imu", lambda m: cv.imu_from_msg(m, key="device_imu"),
                        self._on_imu, check_age=False)
-        self.subscribe("device_encoders", lambda m: cv.joints_from_msg(
-            m, "device_encoders", require=("position",)), self._on_enc, check_age=False)
+        self.subscribe("device_encoders", parse_encoders, self._on_enc, check_age=False)
         self.subscribe("device_handrail", lambda m: cv.joints_from_msg(
             m, "device_handrail", require=("effort",)), self._on_hand, check_age=False)
         faults = {

@@ -1,7 +1,10 @@
 """encoder_driver node: absolute encoder counts -> wheel angles (rad) and rates (rad/s).
 
-Thin shell over twip_drivers.cores.encoder.EncoderConverter (unwrapping, backward-difference rate
-over the control period).
+Thin shell over twip_drivers.cores.encoder.EncoderConverter (unwrapping, backward-difference rate).
+The rate spans the stamps' distance to the last accepted reading (a lost or rejected one in
+between: 2, 3 periods), so it stays the true rate; a stamp not newer than that one is refused
+(counted, nothing else changes); after a gap beyond the core's ``max_gap_periods`` the reading
+only re-anchors the unwrap and is not published (no trustworthy rate), the next one is.
 """
 from __future__ import annotations
 
@@ -27,14 +30,38 @@ class EncoderDriver(ShellNode):
             self, "device_encoders",
             lambda m, **kw: cv.joints_from_msg(m, "device_encoders", require=("position",), **kw),
             self.on_reading)
+        self.last_stamp = None  # of the last reading the core accepted
+        self.count("device_encoders.stamp_not_newer", 0)
+        self.count("encoder.reanchored", 0)
 
     def on_reading(self, s: cv.JointSample):
         self.mark_started()
+        last = self.last_stamp
+        if last is not None and s.stamp_ns <= last:  # a repeat or reordered message
+            self.count("device_encoders.rejected")
+            self.count("device_encoders.stamp_not_newer")
+            self.last_error = (f"/device/encoders stamp {s.stamp_ns * 1e-9:.6f} s is not newer "
+                               f"than the last accepted {last * 1e-9:.6f} s: refused")
+            self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            return
+        periods = 1 if last is None else (s.stamp_ns - last) / self.period_ns
         try:
-            w = self.core.step(*s.position)
+            w = self.core.step(*s.position, periods)
+        except ValueError as e:  # counts outside the encoder's range: the core is unchanged
+            self.count("device_encoders.rejected")
+            self.last_error = str(e)
+            return
+        self.last_stamp = s.stamp_ns
+        if w is None:  # a gap too long to trust the unwrap: re-anchored, nothing published
+            self.count("encoder.reanchored")
+            self.last_error = (f"/device/encoders: {periods:g} periods since the last reading "
+                               f"(> {self.core.max_gap_periods:g}): re-anchored, no rate")
+            self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            return
+        try:
             msg = cv.joints_to_msg("joint_states", s.stamp_ns, position=(w.angle_l, w.angle_r),
                                    velocity=(w.rate_l, w.rate_r))
-        except ValueError as e:  # counts outside the encoder's range
+        except ValueError as e:
             self.count("device_encoders.rejected")
             self.last_error = str(e)
             return

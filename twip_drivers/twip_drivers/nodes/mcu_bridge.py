@@ -2,8 +2,9 @@
 
 Up: each SENSORS frame (docs/protocol.md section 2) -> /device/encoders (absolute counts) and
 /device/handrail (FSR ADC codes), exactly as plant_sim publishes them, stamped with the control
-period's grid stamp k * T (nodes/_bridge.py; a frame that lands in a period already stamped takes
-the next stamp: the MCU sends one frame per sample, so it is the next sample).
+period's grid stamp k * T (cores/stamps.py; ``stamp_source: clock``: the period the frame arrives
+in, never a later one; a frame in a period already stamped is held and published when the next
+period begins, a further one replaces it: counted ``stamp_held`` / ``stamp_merged``).
 
 Down: /device/motor_cmd -> MOTOR_CMD frames through a CommandWatchdog (docs/safety.md): a command
 is sent when it arrives (sample = its stamp / T); each control period without a fresh command
@@ -18,6 +19,7 @@ import sys
 from rclpy.clock import Clock, ClockType
 
 from twip_control.safety.watchdog import CommandWatchdog
+from twip_drivers.cores.stamps import ClockStamper, mcu_time_stamp
 from twip_drivers.nodes._bridge import (GRID_POLL_S, BridgeNode, build_backend, declare_serial,
                                         devices_config, grid_ns)
 from twip_drivers.serial.factory import MCU_DEFAULTS, mcu_backend_from_params
@@ -27,7 +29,6 @@ from twip_msgs_py.node_tools import ConfigError, ParamSpec, run_node
 NAME = "mcu_bridge"
 NS = 1e-9
 STAMP_SOURCES = ("clock", "mcu_time")
-WRAP_US = 1 << 32  # mcu_time_us is a uint32 of microseconds
 
 
 def _specs(cfg: dict):
@@ -61,8 +62,9 @@ class McuBridge(BridgeNode):
         self.subscribe("device_motor_cmd", cv.motor_cmd_from_msg, self._on_cmd)
         self.last_stamp = -1
         self.last_reading = None
+        self.stamper = ClockStamper(self.period_ns)
         self._t_first = None
-        for k in ("device_encoders.published", "stamp_bumped", "stamp_out_of_order",
+        for k in ("device_encoders.published", "stamp_out_of_order",
                   "watchdog.zero_sent", "motor_cmd.sent", "motor_cmd.refused",
                   "motor_cmd.not_sent"):
             self.count(k, 0)
@@ -90,11 +92,20 @@ class McuBridge(BridgeNode):
         if not self.clock_seen:
             return
         r = self.guarded(self.backend.read)
-        if r is None:
+        now = self.now_ns()
+        if self.p["stamp_source"] == "mcu_time":
+            if r is not None:
+                stamp = mcu_time_stamp(r.mcu_time_us, now, self.period_ns)
+                if stamp <= self.last_stamp:  # a repeated or older sample: never published twice
+                    self.count("stamp_out_of_order")
+                else:
+                    self._publish(stamp, r)
             return
-        stamp = self._stamp(r)
-        if stamp is None:
-            return
+        for stamp, reading in (self.stamper.tick(now) if r is None
+                               else self.stamper.arrive(now, r)):
+            self._publish(stamp, reading)
+
+    def _publish(self, stamp: int, r) -> None:
         self.last_stamp = stamp
         self.last_reading = r
         try:
@@ -110,23 +121,6 @@ class McuBridge(BridgeNode):
         self.pub_hand.publish(hand)
         self.count("device_encoders.published")
         self.mark_started()
-
-    def _stamp(self, r):
-        now = self.now_ns()
-        if self.p["stamp_source"] == "mcu_time":
-            # unwrap the uint32 microseconds to the value nearest the node's clock
-            now_us = now // 1000
-            us = r.mcu_time_us + ((now_us - r.mcu_time_us + WRAP_US // 2) // WRAP_US) * WRAP_US
-            stamp = round(us * 1000 / self.period_ns) * self.period_ns
-            if stamp <= self.last_stamp:  # a repeated or older sample: never published twice
-                self.count("stamp_out_of_order")
-                return None
-            return stamp
-        stamp = grid_ns(now, self.period_ns)
-        if stamp <= self.last_stamp:  # the clock lags the frame: it is the next sample
-            stamp = self.last_stamp + self.period_ns
-            self.count("stamp_bumped")
-        return stamp
 
     # ------------------------------------------------------------------ down: motor commands
     def _on_cmd(self, c) -> None:
@@ -152,7 +146,11 @@ class McuBridge(BridgeNode):
         return ok
 
     def _period(self, now_ns: int) -> None:
-        """Each control period: zero volts (enable clear) unless a fresh command is held."""
+        """Each control period: a sensor frame held for it goes out (``stamp_source: clock``);
+        zero volts (enable clear) unless a fresh command is held."""
+        if self.p["stamp_source"] == "clock":
+            for stamp, reading in self.stamper.tick(now_ns):
+                self._publish(stamp, reading)
         stamp = grid_ns(now_ns, self.period_ns)
         if stamp <= getattr(self, "_last_period", -1):
             return  # a /clock within a period already handled
@@ -177,6 +175,7 @@ class McuBridge(BridgeNode):
                         "mcu.estop": int(r.estop), "mcu.last_cmd_sample": r.last_cmd_sample,
                         "mcu.rx_errors": r.mcu_rx_errors})
         out["last_stamp_ns"] = self.last_stamp
+        out.update(self.stamper.counts)
         return out
 
 

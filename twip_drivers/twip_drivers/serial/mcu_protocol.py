@@ -51,6 +51,7 @@ FLAG_ENABLE = 0x01  # drive the motors; clear = outputs zero (coast)
 MILLIVOLT = 1e-3
 VOLTAGE_LIMIT = 32.767  # int16 millivolts; the real limit is the mixer's saturation
 FSR_MAX = 4095  # the Due's ADC is 12 bit
+ENC_LIMIT = (1 << 31) - 1  # |encoder count| a SENSORS frame's int32 fields carry
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,65 @@
+"""encoder_driver (in process, its reading handler): wheel rates from the stamps' distance, stamps
+not newer than the last accepted one refused, a long gap re-anchored without a rate."""
+import math
+
+import pytest
+
+from twip_msgs_py import contract
+from twip_msgs_py import convert as cv
+
+SCALE = 2 * math.pi / 4096  # config/control.yaml counts_per_rev
+
+
+@pytest.fixture
+def drv():
+    import rclpy
+
+    from twip_drivers.nodes.encoder_driver import EncoderDriver
+    rclpy.init(args=[])
+    node = None
+    try:
+        node = EncoderDriver()
+        node.out = []
+
+        class Pub:
+            def publish(self, m):
+                node.out.append(cv.joints_from_msg(m, "joint_states",
+                                                   require=("position", "velocity")))
+        node.pub = Pub()
+        yield node
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.shutdown()
+
+
+def _feed(node, k, counts):
+    node.on_reading(cv.JointSample(k * node.period_ns, contract.WHEEL_JOINTS,
+                                   (float(counts[0]), float(counts[1])), (), ()))
+
+
+def test_rates_span_lost_and_rejected_readings_and_stale_stamps_are_refused(drv):
+    w = 15 * SCALE / drv.dt  # 15 counts per period on the left, -10 on the right
+    _feed(drv, 0, (100, 200))
+    _feed(drv, 1, (115, 190))
+    _feed(drv, 3, (145, 170))  # sample 2 was lost (best effort)
+    assert drv.out[-1].velocity == pytest.approx((w, -w * 10 / 15))
+    _feed(drv, 4, (4096 + 3, 4096 + 3))  # a glitch: two impossible counts, rejected
+    _feed(drv, 5, (4096 + 3, 4096 + 3))
+    _feed(drv, 6, (190, 140))
+    assert drv.out[-1].velocity == pytest.approx((w, -w * 10 / 15))  # not 3x
+    assert drv.counts["device_encoders.rejected"] == 2
+    n = len(drv.out)
+    _feed(drv, 6, (205, 130))  # a repeat of the last accepted stamp, then an older one
+    _feed(drv, 5, (205, 130))
+    assert len(drv.out) == n and drv.counts["device_encoders.stamp_not_newer"] == 2
+    assert drv.counts["device_encoders.rejected"] == 4
+    assert "is not newer than the last accepted 0.150000 s" in drv.last_error
+    _feed(drv, 7, (205, 130))  # nothing else was lost: a one-period rate against sample 6
+    assert drv.out[-1].stamp_ns == 7 * drv.period_ns
+    assert drv.out[-1].velocity == pytest.approx((w, -w * 10 / 15))
+    _feed(drv, 13, (1000, 100))  # 6 periods > 4: re-anchored, not published
+    assert len(drv.out) == n + 1 and drv.counts["encoder.reanchored"] == 1
+    _feed(drv, 14, (1015, 90))
+    assert drv.out[-1].velocity == pytest.approx((w, -w * 10 / 15))
+    assert drv.out[-1].position[0] == pytest.approx(1015 * SCALE)
