@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import os
 
+from twip_msgs_py.contract import EMULATION_NAMESPACE
+
 # (node name, package, executable, module), started in this order before the rest of the graph
 NODES = (
     ("device_emulator", "twip_drivers", "device_emulator", "twip_drivers.nodes.device_emulator"),
@@ -19,7 +21,7 @@ NODES = (
 NAMES = tuple(n[0] for n in NODES)
 DEVICE_TOPICS = ("device_imu", "device_encoders", "device_handrail", "device_motor_cmd")
 REMAPPED_NODES = ("plant_sim", "device_emulator")  # they talk on /emu/device/*
-PREFIX = "/emu"
+PREFIX = EMULATION_NAMESPACE
 PARAM_FILE = "devices.yaml"  # config/devices.yaml: pass it to every node with the others
 
 

@@ -26,6 +26,9 @@ LATCHED = "latched"  # reliable + transient local: configuration-like, late join
 
 # Frame ids (REP 105 / REP 103)
 FRAME_ODOM = "odom"
+# the emulated-hardware graph (twip_drivers.emulated_graph) remaps the plant's /device/* topics
+# under this namespace, so that the real drivers sit between it and the controllers
+EMULATION_NAMESPACE = "/emu"
 FRAME_BASE = "base_link"
 FRAME_IMU = "imu_link"
 FRAME_HANDRAIL_LEFT = "handrail_left_link"

@@ -128,7 +128,8 @@ class DeviceEmulator(ShellNode):
             raise ConfigError(
                 f"{NAME}: topic {same[0]} is not remapped: the emulator would talk to its own "
                 "bridges; run it with --ros-args " + " ".join(
-                    f"-r {contract.topic(k).name}:=/emu{contract.topic(k).name}"
+                    f"-r {contract.topic(k).name}:={contract.EMULATION_NAMESPACE}"
+                    f"{contract.topic(k).name}"
                     for k in DEVICE_TOPICS))
         p = self.p
         self._rng = random.Random(p["seed"])
