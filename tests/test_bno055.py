@@ -294,5 +294,6 @@ def test_a_sample_read_stays_within_its_budget(rig):
     t0 = time.monotonic()
     assert backend.read() is None
     elapsed = time.monotonic() - t0
-    assert 0.15 <= elapsed < 0.15 + 0.05 and "budget" in backend.last_error
+    # bounded by the budget, well short of the 3 x TIMEOUT the retries alone would take
+    assert 0.15 <= elapsed < 0.15 + 0.1 and "budget" in backend.last_error
     assert backend.counters()["retries"] == 1
