@@ -83,7 +83,8 @@ def test_rosbags_decodes_what_was_published(run):
     hl = msgs[name("hands_left")]
     assert [m.wrench.force.x for m in hl] == list(a["fl"][_index(hl[0].header.stamp):])
     assert hl[0].header.frame_id == contract.FRAME_HANDRAIL_LEFT
-    diag = msgs[name("diagnostics")]
+    # the publisher's /diagnostics (the recorder's own are in the bag too, see test_recorder_loss)
+    diag = [m for m in msgs[name("diagnostics")] if m.status[0].name == "bag_synth_pub"]
     assert N // int(contract.CONTROL_RATE_HZ) - 1 <= len(diag) <= N // int(contract.CONTROL_RATE_HZ)
     assert diag[-1].status[0].values[0].value == str(N - int(contract.CONTROL_RATE_HZ))
 
@@ -193,8 +194,15 @@ def test_bag_info_lists_topics_counts_and_snapshot(run):
     assert "attachment config/" in out.stdout and "twip_run" in out.stdout
 
 
-@pytest.mark.parametrize("param, needle", [("topics:=[imu, nope]", "'nope'"),
-                                           ("queue_depth:=0", "queue_depth")])
+@pytest.mark.parametrize("param, needle", [
+    ("topics:=[imu, nope]", "'nope'"),
+    ("queue_depth:=0", "parameter 'queue_depth'"),
+    # the wrong type: rclpy's InvalidParameterTypeException, named with the value
+    ("flush_period_s:=1", "parameter 'flush_period_s': Trying to set parameter "
+                          "'flush_period_s' to '1' of type 'INTEGER', expecting type 'DOUBLE'"),
+    ("queue_depth:=2.5", "parameter 'queue_depth'"),
+    ("topics:=imu", "parameter 'topics'"),
+    ("config_files:=[/nonexistent/x.yaml]", "/nonexistent/x.yaml")])
 def test_recorder_refuses_bad_parameters(tmp_path, param, needle):
     from bag_procs import start_recorder, stop
     p = start_recorder(tmp_path / "bag", param)
@@ -203,6 +211,8 @@ def test_recorder_refuses_bad_parameters(tmp_path, param, needle):
     finally:
         out = stop(p)
     assert p.returncode == 2 and needle in out and "Traceback" not in out, out
+    assert out.startswith("config error: recorder: "), out
+    assert not (tmp_path / "bag").exists()  # refused before the bag folder is created
 
 
 def test_recorder_refuses_a_used_folder(tmp_path):

@@ -10,6 +10,17 @@ the run. Timing:
 ``--rate R`` plays R times faster. Each topic is published with its contract QoS (or, for a
 topic outside the contract, the QoS the bag recorded as offered). A footer-less bag is repaired
 first (see ``twip bag reindex``).
+
+Time bases (``--timing stamp``): a bag can hold stamps of different clocks, e.g. wall-clock
+``/sim/hands/*`` from ``twip teleop`` without ``--sim-time`` among the simulation's stamps, or
+readiness /diagnostics stamped 0 in a wall-clock bag; scheduled on one timeline, replay would
+wait decades between them. Sorted by stamp, two consecutive stamps more than
+``time_base_gap_ns`` apart (100 x the recorded wall duration of the replayed messages, at least
+1 h, at most 1 day: a lockstep run goes at most some tens of times faster than real time, and no
+run lasts a day) start another time base. Messages stamped exactly 0 that form a time base of
+their own (no time set) are skipped with a warning; any other second time base is refused
+(exit 2) naming each base's stamp range and topics, unless ``--skip-other-time-bases`` keeps
+the one with the most messages (the others are skipped with a warning).
 """
 from __future__ import annotations
 
@@ -46,6 +57,85 @@ def schedule(times_ns, rate: float) -> list:
     return [(t - t0) / 1e9 / rate for t in times_ns]
 
 
+TIME_BASE_GAP_MIN_S = 3600.0
+TIME_BASE_GAP_MAX_S = 86400.0
+TIME_BASE_GAP_FACTOR = 100.0
+WALL_CLOCK_FROM_S = 946684800  # 2000-01-01: a stamp after this is taken for wall-clock time
+
+
+def time_base_gap_ns(log_span_ns: int) -> int:
+    """The largest gap between consecutive stamps of one time base (module docstring)."""
+    s = min(TIME_BASE_GAP_MAX_S, max(TIME_BASE_GAP_MIN_S, TIME_BASE_GAP_FACTOR * log_span_ns / 1e9))
+    return int(s * 1e9)
+
+
+def time_bases(pairs, gap_ns: int) -> list:
+    """(message, stamp) pairs sorted by stamp, split where two consecutive stamps are more than
+    ``gap_ns`` apart: a list of lists, earliest first."""
+    out = []
+    for p in pairs:
+        if not out or p[1] - out[-1][-1][1] > gap_ns:
+            out.append([])
+        out[-1].append(p)
+    return out
+
+
+def _describe_base(base) -> str:
+    import datetime
+    lo, hi = base[0][1], base[-1][1]
+    if hi == 0:
+        when = "stamped 0 (no time set)"
+    else:
+        when = f"stamps {lo / 1e9:.3f} .. {hi / 1e9:.3f} s"
+        if lo / 1e9 > WALL_CLOCK_FROM_S:
+            utc = datetime.datetime.fromtimestamp(lo / 1e9, datetime.timezone.utc)
+            when += f" (wall clock, from {utc:%Y-%m-%d %H:%M:%S} UTC)"
+    counts = collections.Counter(bm.topic for bm, _ in base)
+    return f"{when}: " + ", ".join(f"{t} ({n})" for t, n in sorted(counts.items()))
+
+
+def _skipped(base) -> str:
+    counts = collections.Counter(bm.topic for bm, _ in base)
+    return ", ".join(f"{t} ({n})" for t, n in sorted(counts.items()))
+
+
+def one_time_base(pairs, skip_others: bool = False, warn=None) -> list:
+    """The (message, stamp) pairs of one time base (module docstring), sorted by stamp.
+
+    Messages stamped 0 that form a base of their own are left out with a warning; another time
+    base raises ValueError naming every base (``skip_others``: keep the largest, warn)."""
+    warn = warn or (lambda text: print(f"twip replay: warning: {text}", file=sys.stderr))
+    pairs = sorted(pairs, key=lambda p: p[1])
+    if not pairs:
+        return pairs
+    logs = [bm.log_time for bm, _ in pairs]
+    gap = time_base_gap_ns(max(logs) - min(logs))
+    bases = time_bases(pairs, gap)
+    if len(bases) == 1:
+        return pairs
+    timed = [b for b in bases if b[-1][1] != 0]  # (only the first base can be all 0)
+    if len(timed) > 1 and not skip_others:
+        lines = "\n".join(f"  {_describe_base(b)}" for b in bases)
+        raise ValueError(
+            f"--timing stamp: the stamps form {len(bases)} time bases (consecutive stamps more "
+            f"than {gap / 1e9:g} s apart); on one timeline replay would wait "
+            f"{(timed[1][0][1] - timed[0][-1][1]) / 1e9:.6g} s between them:\n{lines}\n"
+            "replay one time base with --topics, keep the largest with "
+            "--skip-other-time-bases, or use --timing receive")
+    keep = max(timed, key=len) if timed else bases[0]
+    for b in bases:
+        if b is keep:
+            continue
+        if b[-1][1] == 0:
+            warn(f"--timing stamp: skipping {len(b)} message(s) stamped 0 (no time set, e.g. "
+                 f"readiness reports before the run) on {_skipped(b)}: the other stamps start "
+                 f"{keep[0][1] / 1e9:.6g} s later")
+        else:
+            warn(f"--timing stamp: --skip-other-time-bases: skipping {len(b)} message(s) of "
+                 f"another time base, {_describe_base(b)}")
+    return keep
+
+
 def add_parser(sub):
     from twip_bringup import cli_types as T
     p = sub.add_parser("replay", help="republish recorded topics with their original timing")
@@ -58,6 +148,10 @@ def add_parser(sub):
                    help="receive: the bag's log times (default); stamp: header stamps")
     p.add_argument("--wait-for-subscribers", type=T.nonneg_float, default=0.0, metavar="S",
                    help="wait up to S seconds until every replayed topic has a subscriber")
+    p.add_argument("--skip-other-time-bases", action="store_true",
+                   help="--timing stamp: when the stamps form several time bases (e.g. "
+                        "wall-clock stamps among sim-time ones), replay only the one with the "
+                        "most messages instead of refusing (exit 2)")
     p.set_defaults(func=run)
 
 
@@ -151,6 +245,7 @@ def run(args) -> int:
             pairs = _stamped(r, names)
             if pairs is None:
                 return 1
+            pairs = one_time_base(pairs, getattr(args, "skip_other_time_bases", False))
         else:
             pairs = [(bm, bm.log_time) for bm in r.messages(names)]
         pairs.sort(key=lambda p: p[1])
