@@ -164,8 +164,8 @@ def test_force_sensors_unplugged_while_walking_give_a_controlled_stop_while_bala
     hold = [x for x in trans if x[1] == "walking" and x[2] == "holding"]
     assert hold and 5.0 <= hold[0][0] <= 5.0 + 6 * DT, trans  # hands_off_samples 4
     t, v = rec["t"], rec["v"]
-    # it was walking (still speeding up to 0.375 m/s: 0.29-0.31 m/s here, depending on the
-    # delayed-IMU fault's timing on this machine)
+    # it was walking (still speeding up to 0.375 m/s: 0.293 m/s in one run, above 0.3 in the
+    # others: the run depends on the delayed-IMU fault's timing on this machine)
     assert np.min(v[(t > 4.5) & (t < 5.0)]) > 0.25
     v5 = float(np.interp(5.0, t, v))
     assert abs(float(np.interp(6.5, t, v))) < 0.5 * v5  # decelerating
