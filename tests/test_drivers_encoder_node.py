@@ -1,5 +1,6 @@
-"""encoder_driver (in process, its reading handler): wheel rates from the stamps' distance, stamps
-not newer than the last accepted one refused, a long gap re-anchored without a rate."""
+"""encoder_driver (in process, its reading handler): wheel rates span the readings it refused
+(not the stamps' distance: clock stamps of a real MCU can skip a period), stamps not newer than
+the last accepted one refused, a long gap re-anchored without a rate."""
 import math
 
 import pytest
@@ -38,28 +39,35 @@ def _feed(node, k, counts):
                                    (float(counts[0]), float(counts[1])), (), ()))
 
 
-def test_rates_span_lost_and_rejected_readings_and_stale_stamps_are_refused(drv):
+def test_rates_span_refused_readings_and_stale_stamps_are_refused(drv):
     w = 15 * SCALE / drv.dt  # 15 counts per period on the left, -10 on the right
+    rate = (w, -w * 10 / 15)
     _feed(drv, 0, (100, 200))
     _feed(drv, 1, (115, 190))
-    _feed(drv, 3, (145, 170))  # sample 2 was lost (best effort)
-    assert drv.out[-1].velocity == pytest.approx((w, -w * 10 / 15))
-    _feed(drv, 4, (4096 + 3, 4096 + 3))  # a glitch: two impossible counts, rejected
-    _feed(drv, 5, (4096 + 3, 4096 + 3))
-    _feed(drv, 6, (190, 140))
-    assert drv.out[-1].velocity == pytest.approx((w, -w * 10 / 15))  # not 3x
+    assert drv.out[-1].velocity == pytest.approx(rate)
+    # a period without a frame (a slow MCU crystal under stamp_source: clock): the counts
+    # moved one MCU period, so the rate is one period's, not half of it
+    _feed(drv, 3, (130, 180))
+    assert drv.out[-1].velocity == pytest.approx(rate)
+    _feed(drv, 4, (160, 160))  # a reading lost on the way is not seen: 2x for this sample
+    assert drv.out[-1].velocity == pytest.approx((2 * w, -2 * w * 10 / 15))
+    _feed(drv, 5, (175, 150))
+    _feed(drv, 6, (4096 + 3, 4096 + 3))  # a glitch: two impossible counts, refused
+    _feed(drv, 7, (4096 + 3, 4096 + 3))
+    _feed(drv, 8, (220, 120))
+    assert drv.out[-1].velocity == pytest.approx(rate)  # over 3 periods, not 3x
     assert drv.counts["device_encoders.rejected"] == 2
     n = len(drv.out)
-    _feed(drv, 6, (205, 130))  # a repeat of the last accepted stamp, then an older one
-    _feed(drv, 5, (205, 130))
+    _feed(drv, 8, (235, 110))  # a repeat of the last accepted stamp, then an older one
+    _feed(drv, 7, (235, 110))
     assert len(drv.out) == n and drv.counts["device_encoders.stamp_not_newer"] == 2
     assert drv.counts["device_encoders.rejected"] == 4
-    assert "is not newer than the last accepted 0.150000 s" in drv.last_error
-    _feed(drv, 7, (205, 130))  # nothing else was lost: a one-period rate against sample 6
-    assert drv.out[-1].stamp_ns == 7 * drv.period_ns
-    assert drv.out[-1].velocity == pytest.approx((w, -w * 10 / 15))
-    _feed(drv, 13, (1000, 100))  # 6 periods > 4: re-anchored, not published
+    assert "is not newer than the last accepted 0.200000 s" in drv.last_error
+    _feed(drv, 9, (235, 110))  # the repeats refused by stamp are not samples: one period
+    assert drv.out[-1].stamp_ns == 9 * drv.period_ns
+    assert drv.out[-1].velocity == pytest.approx(rate)
+    _feed(drv, 15, (1000, 100))  # 6 periods > 4: re-anchored, not published
     assert len(drv.out) == n + 1 and drv.counts["encoder.reanchored"] == 1
-    _feed(drv, 14, (1015, 90))
-    assert drv.out[-1].velocity == pytest.approx((w, -w * 10 / 15))
+    _feed(drv, 16, (1015, 90))
+    assert drv.out[-1].velocity == pytest.approx(rate)
     assert drv.out[-1].position[0] == pytest.approx(1015 * SCALE)

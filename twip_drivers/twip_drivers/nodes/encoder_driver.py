@@ -1,10 +1,15 @@
 """encoder_driver node: absolute encoder counts -> wheel angles (rad) and rates (rad/s).
 
 Thin shell over twip_drivers.cores.encoder.EncoderConverter (unwrapping, backward-difference rate).
-The rate spans the stamps' distance to the last accepted reading (a lost or rejected one in
-between: 2, 3 periods), so it stays the true rate; a stamp not newer than that one is refused
-(counted, nothing else changes); after a gap beyond the core's ``max_gap_periods`` the reading
-only re-anchors the unwrap and is not published (no trustworthy rate), the next one is.
+The rate spans the readings this node refused since the last accepted one (the ``glitch``
+fault's two impossible counts: 3 periods, not 3x the rate). It does not come from the stamps:
+with mcu_bridge's ``stamp_source: clock`` a stamp is the period a frame arrived in, so a slow MCU
+crystal or transport jitter leaves a period without a frame while the counts moved one MCU
+period (a rate from the stamps' distance read 0.5x). A reading lost on the way (DDS) is not
+seen: the next rate is 2x for that sample. A stamp not newer than the last accepted one is
+refused (counted, nothing else changes); after a stamp gap beyond the core's
+``max_gap_periods`` the reading only re-anchors the unwrap and is not published (the wheel may
+have turned half a turn: no trustworthy rate), the next one is.
 """
 from __future__ import annotations
 
@@ -31,6 +36,7 @@ class EncoderDriver(ShellNode):
             lambda m, **kw: cv.joints_from_msg(m, "device_encoders", require=("position",), **kw),
             self.on_reading)
         self.last_stamp = None  # of the last reading the core accepted
+        self.refused_since = 0  # readings the core refused since then
         self.count("device_encoders.stamp_not_newer", 0)
         self.count("encoder.reanchored", 0)
 
@@ -44,17 +50,19 @@ class EncoderDriver(ShellNode):
                                f"than the last accepted {last * 1e-9:.6f} s: refused")
             self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
             return
-        periods = 1 if last is None else (s.stamp_ns - last) / self.period_ns
+        gap = 1.0 if last is None else (s.stamp_ns - last) / self.period_ns
+        periods = gap if gap > self.core.max_gap_periods else 1 + self.refused_since
         try:
             w = self.core.step(*s.position, periods)
         except ValueError as e:  # counts outside the encoder's range: the core is unchanged
             self.count("device_encoders.rejected")
+            self.refused_since += 1
             self.last_error = str(e)
             return
-        self.last_stamp = s.stamp_ns
+        self.last_stamp, self.refused_since = s.stamp_ns, 0
         if w is None:  # a gap too long to trust the unwrap: re-anchored, nothing published
             self.count("encoder.reanchored")
-            self.last_error = (f"/device/encoders: {periods:g} periods since the last reading "
+            self.last_error = (f"/device/encoders: {gap:g} periods since the last reading "
                                f"(> {self.core.max_gap_periods:g}): re-anchored, no rate")
             self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
             return
