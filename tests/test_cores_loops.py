@@ -468,3 +468,36 @@ def test_intent_turns_only_with_both_hands_on_the_handrail():
     with pytest.raises(ParamError, match="min_grip_n=2.5: must be below force_threshold_n"):
         CC.build_intent(CC.load_control_config(overrides={"handrail_intent": {"intent": {
             **cfg["handrail_intent"]["intent"], "min_grip_n": 2.5}}}))
+
+
+def _stop_ramp_p_ref(wheels: bool):
+    """p_ref of a cascade through a walk at 0.4 m/s, then the supervisor's stop ramp
+    (walker_release False) to v_ff = 0 and 20 samples more, the robot still rolling at 0.4 m/s:
+    with its wheels measured, or carried on by the pitch (stale encoders). Returns p_ref at the
+    sample v_ff reached 0 and at the end."""
+    cas = CC.build_cascade(CC.load_control_config())
+    r, dt, v = 0.1524, cas.dt, 0.4
+    k, v_ff, at_zero = 0, v, None
+    for n in range(100):
+        if n >= 40:
+            v_ff = max(0.0, v_ff - 0.8 * dt)  # the supervisor's ramp at decel_max
+        ang = v * k * dt / r
+        if n < 40 or wheels:
+            cas.odometry(0.0, 0.0, 0.0, 0.0, ang, ang, v / r, v / r)
+        else:
+            cas.odometry_without_wheels(0.0, 0.0, 0.0, 0.0)
+        out = cas.step(v_ff, 0.0, walker_release=n < 40)
+        if v_ff == 0.0 and at_zero is None:
+            at_zero = out.p_ref
+        k += 1
+    return at_zero, out.p_ref, out.p
+
+
+def test_the_stop_ramp_moves_the_hold_point_ahead_unless_the_speed_is_pitch_carried():
+    """During the supervisor's stop ramp the hold point moves ahead to where the robot can
+    stop (left where the ramp ended it pulled the robot back towards the walker), but not on
+    the pitch-carried speed of stale encoders (that open-loop estimate drifts)."""
+    at_zero, end, p = _stop_ramp_p_ref(wheels=True)
+    assert end > at_zero + 0.1 and end > p  # still ahead of a robot that has not stopped
+    at_zero, end, p = _stop_ramp_p_ref(wheels=False)
+    assert end == at_zero

@@ -257,13 +257,16 @@ def test_encoders_lost_while_walking_degraded_balance_and_a_controlled_stop(tmp_
     """No /device/encoders from 5 s on: the supervisor's stale-encoder stop (category 2, motors
     on), the cascade carries the speed on by the pitch (no wheel angles) and follows the stop
     ramp; the robot keeps balancing and slows down, no sample is lost."""
-    rec, info, trans, bag = _lost_from_5_s(tmp_path, "encoders", 7.0,
+    rec, info, trans, bag = _lost_from_5_s(tmp_path, "encoders", 10.5,
                                            {"cascade": {"encoder_timeout_s": 0.1}})
     stop = [x for x in trans if x[2] == "protective_stop"]
     assert stop and "encoder" in stop[0][3] and 5.0 < stop[0][0] <= 5.0 + 5 * DT, trans
     t, v = rec["t"], rec["v"]
     assert float(np.interp(5.0, t, v)) > 0.3  # walking
     assert np.max(np.abs(v[t >= 6.5])) < 0.5 * float(np.interp(5.0, t, v))  # slowed down
+    # and stays slow on the drifting pitch-carried speed (a hold point following that estimate
+    # let the robot run away: 0.4 m/s at 10 s, 0.6 m/s at 10.75 s; 0.11 m/s measured as it is)
+    assert np.max(np.abs(v[t >= 8.0])) < 0.2
     assert _balanced(rec)
     assert np.max(np.abs(rec["v_left"][t >= 6.0])) > 0  # motors on: balancing
     diag = _diag_last(_bag(bag)[contract.topic("diagnostics").name], "cascade")

@@ -99,15 +99,32 @@ def test_the_wheel_less_bridge_unwraps_the_yaw_too():
             assert st.s == pytest.approx(speed * k * DT, abs=1e-12), k
 
 
-def test_absolute_encoders_put_s_right_again_after_the_bridge():
+def test_the_path_length_carries_on_from_the_bridge_when_the_wheels_are_back():
+    """After a stale-encoder bridge s continues from the bridged estimate, whatever the
+    encoders' absolute count says (it may have aliased by a turn over a long gap; the hold
+    point lives in the bridged coordinates), and grows by what the wheels measure from then."""
     phi0, omega, speed = 0.0, 0.5, 0.3
     samples = circle(phi0, omega, speed, 40)
-    od = Odometry(R_WHEEL, TRACK)
-    for k, (phi, args) in enumerate(samples):
-        if 10 <= k < 20:
-            psi, dpsi, imu_yaw, dphi = args[:4]
-            od.step_without_wheels(psi, dpsi, imu_yaw, dphi, 5.03, psi, DT)
+    for trim, alias in ((0.0, 0.0), (0.02, 0.0), (0.0, 2 * math.pi)):  # exact, drifting, aliased
+        od = Odometry(R_WHEEL, TRACK)
+        s = []
+        for k, (phi, args) in enumerate(samples):
+            if 10 <= k < 20:
+                psi, dpsi, imu_yaw, dphi = args[:4]
+                st = od.step_without_wheels(psi, dpsi, imu_yaw, dphi, 5.03, psi - trim, DT)
+            else:
+                a = list(args)
+                if k >= 20:
+                    a[4] += alias  # the left wheel's turn count aliased during the gap
+                st = od.step(*a)
+            s.append(st.s)
+        v_end = od.state.v  # the wheels' speed again: the true one
+        assert v_end == pytest.approx(speed, abs=1e-9)
+        bridged = s[19]
+        if trim == 0.0:  # carried on at the true speed: the bridge is exact
+            assert bridged == pytest.approx(speed * 19 * DT, abs=1e-12)
         else:
-            st = od.step(*args)
-            if k >= 20:  # the encoders are back: s is what they read, r (mean enc + psi) - s(0)
-                assert st.s == pytest.approx(speed * k * DT, abs=1e-9), k
+            assert abs(bridged - speed * 19 * DT) > 1e-3  # a drifting estimate ...
+        ds = np.diff(s[19:])  # ... which s carries on from, with the wheels' increments
+        assert ds[1:] == pytest.approx([speed * DT] * (len(ds) - 1), abs=1e-12)
+        assert 0.0 < ds[0] < 2 * speed * DT  # no jump when the wheels come back

@@ -46,6 +46,8 @@ def test_a_stamped_command_ages_from_its_stamp_not_its_arrival():
     # a stamp ahead of the arrival (the node clock lags /clock) gains nothing: from arrival
     assert wd.feed(2.0, (2.0, 2.0), stamp=2.5)
     assert wd.output(2.1) == (2.0, 2.0) and wd.output(2.1001) == (0.0, 0.0)
+    assert wd.feed(3.0, (3.0, 3.0))  # no stamp: from its arrival, not the last one's stamp
+    assert wd.output(3.1) == (3.0, 3.0) and wd.output(3.1001) == (0.0, 0.0)
 
 
 def test_clock_running_backwards_counts_as_expired():

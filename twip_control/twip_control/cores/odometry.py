@@ -48,6 +48,8 @@ class Odometry:
         self.s0 = None
         self.state = None
         self._yaw_raw = None
+        self._bridged = False  # the last sample was carried on without wheels
+        self.dt_bridge = 0.0
 
     def step(self, psi, dpsi, phi, dphi, enc_l, enc_r, denc_l, denc_r) -> OdomState:
         r = self.r
@@ -62,6 +64,9 @@ class Odometry:
             prev = self.state
             yaw = prev.yaw + wrap_pi(phi - self._yaw_raw)
             self._yaw_raw = phi
+            if self._bridged:  # the wheels are back: carry on from the bridged path length
+                self._bridged = False
+                self.s0 = s_abs - (prev.s + 0.5 * (prev.v + v) * self.dt_bridge)
             s = s_abs - self.s0
             ds = s - prev.s
             mid = 0.5 * (prev.yaw + yaw)
@@ -81,8 +86,12 @@ class Odometry:
         balance-point estimate; docs/model.md "The momentum speed"), so w is integrated and
         v = w - lever_m dpsi (lever_m = 0: v itself, which holds only while dpsi is small);
         the path follows v. Only a bridge for the controlled stop: the error grows with time.
-        Absolute encoders put s right again once they are back (s0 is left alone: shifting it
-        by each bridged ds, as until 2026-12-14, counted the bridged distance twice then)."""
+        When the wheels are back, s carries on from the bridged estimate (``step`` re-bases
+        s0), it does not jump to what the encoders say: after a long gap their turn count may
+        have aliased (a wheel that turned more than half a turn), and the hold point lives in
+        the bridged coordinates (a jump of s would move the robot by the estimate's error,
+        during a protective stop). Until 2026-12-14 s0 was shifted by each bridged ds, which
+        counted the bridged distance twice once the wheels were back."""
         prev = self.state
         if prev is None:
             raise ValueError("odometry: no wheel sample yet to carry on from")
@@ -94,6 +103,7 @@ class Odometry:
         mid = 0.5 * (prev.yaw + yaw)
         c, sn = (np.cos(mid), np.sin(mid)) if is_batch(mid) else (math.cos(mid), math.sin(mid))
         s = prev.s + ds
+        self._bridged, self.dt_bridge = True, dt
         st = OdomState(s, v, prev.x + ds * c, prev.y + ds * sn, yaw, dphi, psi, dpsi)
         self.state = st
         return st

@@ -22,7 +22,8 @@ has coasted past it, and pull it back towards the walker. So until the robot has
 speed in the walk's direction at most ``STOPPED_MPS``), the hold point moves ahead to the
 predicted stopping point p + w |w| / (2 ``stop_decel_mps2``) whenever that lies further along,
 never back (0 = off: the hold point stays where the command left it). ``follow_stop`` False
-(the supervisor's stop ramp, while the walker may still push) ends it at once.
+ends it at once (the cascade passes it during the supervisor's stop ramp on the pitch-carried
+speed of stale encoders, an estimate that drifts).
 """
 from __future__ import annotations
 

@@ -38,7 +38,8 @@ class CommandWatchdog:
         self._zero = (0.0,) * self.channels
         self._values = self._zero
         self._fed_at: Optional[float] = None
-        self._stamp: Optional[float] = None
+        self._stamp: Optional[float] = None  # the newest stamp accepted (out-of-order check)
+        self._cmd_stamp: Optional[float] = None  # the held command's own stamp (None: none)
         self._was_fresh = False
         self.counters = WatchdogCounters()
 
@@ -63,7 +64,7 @@ class CommandWatchdog:
                 c.rejected_out_of_order += 1
                 return False
             self._stamp = stamp
-        self._values, self._fed_at = vals, now
+        self._values, self._fed_at, self._cmd_stamp = vals, now, stamp
         c.accepted += 1
         return True
 
@@ -74,7 +75,7 @@ class CommandWatchdog:
         ahead of the arrival. A clock that ran backwards past the arrival counts as expired."""
         if self._fed_at is None or now < self._fed_at:
             return False
-        born = self._fed_at if self._stamp is None else min(self._stamp, self._fed_at)
+        born = self._fed_at if self._cmd_stamp is None else min(self._cmd_stamp, self._fed_at)
         return now - born <= self.timeout + _EPS
 
     def output(self, now: float) -> tuple:
@@ -88,3 +89,4 @@ class CommandWatchdog:
     def reset(self) -> None:
         """Forget the last command and stamp (e.g. after the simulation restarted its clock)."""
         self._values, self._fed_at, self._stamp, self._was_fresh = self._zero, None, None, False
+        self._cmd_stamp = None
