@@ -42,6 +42,18 @@ def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout=15.0) -> str:
     return out or ""
 
 
+def stop_pumped(proc: subprocess.Popen, pump, timeout=15.0) -> None:
+    """SIGINT a process whose output a ``pump`` thread reads (so not ``stop``, which reads it
+    too), wait for it (SIGKILL after ``timeout``), then join the thread."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    pump.join(timeout=5)
+
+
 def record_synthetic(tmp: pathlib.Path, samples=600, rate=300.0, seed=1, name="run",
                      params=(), run_info="synthetic test run"):
     """Record one synthetic run: returns (bag folder, published arrays).
@@ -80,13 +92,7 @@ def record_synthetic(tmp: pathlib.Path, samples=600, rate=300.0, seed=1, name="r
                 pub.wait()
         assert pub.returncode == 0, err + out
     finally:
-        rec.send_signal(signal.SIGINT)
-        try:
-            rec.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            rec.kill()
-            rec.wait()
-        pump.join(timeout=5)
+        stop_pumped(rec, pump)
     assert rec.returncode == 0, "".join(rec_lines)
     return bag, dict(np.load(npz))
 

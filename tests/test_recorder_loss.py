@@ -7,9 +7,7 @@ sequence number as the MCAP message sequence, so the gaps between the recorded n
 exactly the messages that never reached the bag.
 """
 import json
-import signal
 import struct
-import subprocess
 import threading
 import time
 
@@ -17,7 +15,7 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
-from bag_procs import start_recorder, stop
+from bag_procs import start_recorder, stop, stop_pumped
 from twip_bringup.bag import reindex
 from twip_bringup.nodes.recorder import LossCounter, cdr_stamp, starts_with_stamp
 from twip_msgs_py import contract
@@ -143,13 +141,7 @@ def test_recorder_reports_lost_messages(ros, tmp_path):
         _spin_until(ex, settled, 30.0, "the recorder to report the last hands message",
                     lambda: reports[-1:])
     finally:
-        rec.send_signal(signal.SIGINT)  # not stop(): the pump thread reads its output
-        try:
-            rec.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            rec.kill()
-            rec.wait()
-        pump.join(timeout=5)
+        stop_pumped(rec, pump)
         out = "".join(lines)
     assert rec.returncode == 0, out
     stamp, level, message, values = reports[-1]
