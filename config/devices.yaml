@@ -28,7 +28,8 @@ mcu_bridge:
       max_silence_s: 0.25          # no valid frame for this long: drop and reopen the port
     watchdog_timeout_s: 0.1        # no fresh motor command within this: zero voltage (issue 6)
     poll_period_s: 0.002           # wall time between non-blocking reads of the port
-    stamp_source: clock            # clock: stamp = the control period at arrival (robot);
+    stamp_source: clock            # clock: stamp = the control period at arrival (robot; a second
+                                   # frame in that period is held for the next, cores/stamps.py);
                                    # mcu_time: the frame's MCU time (device_emulator, sim time)
 device_emulator:
   ros__parameters:

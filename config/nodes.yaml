@@ -6,7 +6,7 @@
     max_age: 0.1             # s (sim time): older inputs are rejected as stale (4 periods)
     max_future: 0.05         # s: /clock travels apart from the data, so a stamp may lead a little
     deadline: 0.02           # s wall: first input of a sample -> output; longer = missed deadline
-    diagnostics_period: 1.0  # s (sim time) between /diagnostics messages
+    diagnostics_period: 1.0  # s between /diagnostics messages (sim time; the recorder: wall time)
     stall_gap: 0.075         # s wall without any callback = a stall of the node itself: input
                              # timeouts restart at its end (queued inputs come first)
     recorder_node: ""        # a recorder that must match every contract topic a node publishes

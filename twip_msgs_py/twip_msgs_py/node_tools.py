@@ -199,7 +199,8 @@ COMMON_PARAMS = [
               " (/clock and data travel separately, so a small lead is normal)", lo=0.0, hi=10.0),
     ParamSpec("deadline", 0.02, "wall time budget from the first input of a sample to the "
               "output, s; exceeding it counts as a missed deadline", lo=1e-4, hi=10.0),
-    ParamSpec("diagnostics_period", 1.0, "sim-time period of /diagnostics, s", lo=0.01, hi=60.0),
+    ParamSpec("diagnostics_period", 1.0, "period of /diagnostics, s (sim time; the recorder: "
+              "wall time)", lo=0.01, hi=60.0),
     ParamSpec("stall_gap", 0.075, "wall s without any callback of this node that count as a "
               "stall of the node itself (the scheduler or the VM did not run it); its input "
               "timeouts then restart at the stall's end, because what arrived meanwhile is still "

@@ -4,8 +4,10 @@ supervisor's ramp to a stop.
 Why: in a protective stop with the motors on (e-stop, stale encoders; docs/safety.md) the robot
 must come to a controlled stop even while the walker's hands still push the handrail, so the
 intent's command no longer counts. The supervisor's decision carries the walk command through
-its limiter, which ramps to zero at the deceleration limits once ``stop_request`` is set; the
-loops then follow that ramp and the position loop holds where it ends.
+its limiter, which ramps to zero at the deceleration limits once ``stop_request`` is set (0 at
+once for stale encoders); the loops then follow that ramp, the position loop's hold point moves
+ahead to where the robot can stop (not on the pitch-carried speed of stale encoders), and the
+velocity loop keeps the lean learnt against the push.
 
 The decision used is the newest one received (not paired by stamp): the supervisor decides in
 parallel with the controllers, so this adds no hop to the sample's path, and a stop acts at most

@@ -5,12 +5,13 @@ to the body over one turn, 0 .. counts_per_rev - 1 (12-bit absolute encoders ass
 names "absolute rotary encoders" without a resolution). Successive readings are unwrapped by
 taking the count difference modulo one turn into [-N/2, N/2) (valid while a wheel turns less
 than half a turn per sample: 20 rev/s at 40 Hz), and the rate is the backward difference over
-the time since the last accepted reading (first sample: rate 0). Left and right are independent.
+``periods`` control periods (first sample: rate 0). Left and right are independent.
 
-Why the elapsed time: a lost or rejected reading in between makes the count difference span
-several periods; dividing it by one period gave a rate 2x (one lost) or 3x (the two rejected
-samples of a ``glitch``) too high. ``step(..., periods=n)`` divides by n periods (default 1, so
-the offline simulator's calls and results are unchanged). After a gap of more than
+Why ``periods``: a refused reading in between makes the count difference span several periods;
+dividing it by one period gave 3x the rate after the two refused samples of a ``glitch``.
+``step(..., periods=n)`` divides by n periods (default 1, so the offline simulator's calls and
+results are unchanged); encoder_driver passes 1 + the readings it refused (a reading lost on
+DDS is not seen there: 2x for one sample). After a gap of more than
 ``max_gap_periods`` the wheel may have turned half a turn (the unwrap aliases), so the reading
 only re-anchors: angle by the nearest difference, no rate (``step`` returns None); the next
 reading gives a one-period rate again.
