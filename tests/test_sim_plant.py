@@ -181,3 +181,64 @@ def test_a_body_exactly_on_the_floor_moving_into_it_is_stopped(env):
     tr = pl.truth()
     assert math.degrees(tr.psi) == pytest.approx(70.0, abs=1e-9) and tr.dpsi == 0.0
     assert abs(tr.v) < 1e-3, tr.v
+
+
+def test_the_forward_acceleration_is_over_the_time_between_imu_ticks(env):
+    """At 40 Hz sampling the IMU's 100 Hz ticks are 20 and 30 ms apart: the accelerometer's
+    forward component is the speed change over that interval (dividing by the 25 ms period read
+    0.8x and 1.2x the true value in turn). Checked against the same motion (constant 2 V from
+    sample 0, so the control period does not change it) sampled every 10 ms."""
+    def run(dt, n):
+        p, scfg, cfg = env
+        pl = PlantSimCore(p, dict(scfg, noise=False), cfg["cascade"]["devices"], dt,
+                          psi0_deg=0.0, balance_point_deg=0.0)
+        out = []
+        for k in range(n):
+            out.append((pl.sample(k), pl.truth()))
+            pl.apply_and_advance(2.0, 2.0, delay_s=0.0)
+        return out
+    ref = {round(tr.t * 1000): tr.v for _, tr in run(0.01, 31)}  # ms -> true v
+    # the snapshots the plant holds: the last 10 ms IMU tick of each 25 ms period (0: the start)
+    ticks = [0, 20, 50, 70, 100, 120, 150, 170, 200]
+    conv = ImuConverter(0.0)
+    for k, (d, _) in enumerate(run(DT, 9)):
+        if k == 0:
+            continue
+        t_ms = 25 * k
+        new = [t for t in ticks if t <= t_ms][-1]  # the snapshot held at sample k
+        prev = ticks[ticks.index(new) - 1]
+        psi = conv.step(d.imu_orientation, d.imu_angular_velocity).psi
+        ax, _, az = d.imu_linear_acceleration
+        a_fwd = math.cos(psi) * ax + math.sin(psi) * az
+        want = (ref[new] - ref[prev]) / ((new - prev) / 1000.0)
+        assert a_fwd == pytest.approx(want, abs=0.02), (k, new, prev, a_fwd, want)
+
+
+@pytest.mark.parametrize("over, words", [
+    ({"integration_rate_hz": 40.0}, "integration_rate_hz=40.0: below the 1000 Hz"),
+    ({"imu": {"output_rate_hz": 0.0}}, "output_rate_hz=0.0: must be > 0"),
+    ({"imu": {"output_rate_hz": 300.0}}, "output_rate_hz=300.0: its period must be a whole"),
+])
+def test_integration_and_imu_rates_are_checked(env, over, words):
+    scfg = env[1]
+    if "imu" in over:
+        over = {"imu": dict(scfg["imu"], **over["imu"])}
+    with pytest.raises(SimConfigError, match=words.replace("(", r"\(")):
+        make(env, sim=over)
+
+
+def test_above_the_imu_rate_a_held_output_is_read_again_not_re_noised(env):
+    """At 200 Hz sampling the 100 Hz IMU output is new every other sample: the samples between
+    repeat it exactly (it used to get fresh noise on the old snapshot); encoders stay fresh."""
+    p, scfg, cfg = env
+    pl = PlantSimCore(p, scfg, cfg["cascade"]["devices"], 0.005, seed=3, psi0_deg=2.0)
+    rd = []
+    for k in range(8):
+        rd.append(pl.sample(k))
+        pl.apply_and_advance(1.0, 1.0)
+    imu = [(d.imu_orientation, d.imu_angular_velocity, d.imu_linear_acceleration) for d in rd]
+    # the snapshots: the initial state (samples 0, 1), then 10, 20, 30 ms (2-3, 4-5, 6-7)
+    assert imu[0] == imu[1] and imu[2] == imu[3] and imu[4] == imu[5] and imu[6] == imu[7]
+    assert len({repr(x) for x in imu[::2]}) == 4
+    enc = [d.encoder_counts for d in rd]
+    assert enc[2] != enc[3] or enc[4] != enc[5]  # the MCU samples every period

@@ -66,6 +66,9 @@ class Truth(NamedTuple):
     i_r: Any
 
 
+MIN_INTEGRATION_RATE_HZ = 1000.0  # issue 4: the nonlinear plant at 1 kHz or finer
+
+
 class PlantSimCore:
     def __init__(self, params, sim_cfg: Mapping[str, Any], devices: Mapping[str, Any],
                  dt: float, seed=0, balance_point_deg=None, psi0_deg=0.0, noise=None,
@@ -86,6 +89,10 @@ class PlantSimCore:
         if n_sub < 1 or abs(n_sub / rate - self.dt) > 1e-12:
             raise SimConfigError(f"plant_sim.integration_rate_hz={rate}: the control period "
                                  f"{self.dt} s must be a whole number of substeps")
+        if not rate >= MIN_INTEGRATION_RATE_HZ:
+            raise SimConfigError(f"plant_sim.integration_rate_hz={rate}: below the "
+                                 f"{MIN_INTEGRATION_RATE_HZ:g} Hz the nonlinear model is "
+                                 "integrated at (issue 4: 1 kHz or finer)")
         self.n_sub, self.h = n_sub, self.dt / n_sub
         self.delay = sim_cfg["actuation_delay_s"]
         if self.delay > self.dt:
@@ -106,7 +113,14 @@ class PlantSimCore:
                                                   self.floor - self.delta], axis=1))
         noise = sim_cfg["noise"] if noise is None else bool(noise)
         self.imu = ImuModel(sim_cfg["imu"], noise)
+        if not self.imu.rate > 0:
+            raise SimConfigError(f"plant_sim.imu.output_rate_hz={self.imu.rate}: must be > 0")
         self.imu_period_ns = round(NS / self.imu.rate)
+        h_ns = round(self.h * NS)
+        if self.imu_period_ns % h_ns:
+            raise SimConfigError(f"plant_sim.imu.output_rate_hz={self.imu.rate}: its period "
+                                 f"must be a whole number of the {h_ns * 1e-6:g} ms substeps "
+                                 "(the IMU samples the state at a substep)")
         self.enc = EncoderModel(devices["encoder"]["counts_per_rev"])
         from twip_drivers.cores.force import FsrCurve
         self.fsr = FsrModel(FsrCurve.from_params(devices["fsr"]), sim_cfg["fsr"], noise)
@@ -134,6 +148,13 @@ class PlantSimCore:
         self.snap = self.X.copy()
         self._nosnap = self.X.copy()
         self.snap_prev_v = self.snap[:, M.V].copy()
+        # the IMU's ticks (100 Hz) fall 20 and 30 ms apart at 40 Hz sampling: its forward
+        # acceleration is the speed change over the time between the two snapshots, not dt
+        self.snap_t = 0.0  # s, the time of the held snapshot (the initial state at 0)
+        self.snap_interval = self.dt  # s, since the snapshot before it
+        # the IMU reading of the held snapshot, read (noise, quantization) once: a control rate
+        # above the IMU's output rate samples the same output again, not new noise on it
+        self._imu_held = None
         self._in = np.zeros((self.n, 8))
         self._x1 = None  # the one-plant state as a list, cached for the current sample
         self.k = 0
@@ -189,11 +210,13 @@ class PlantSimCore:
         if self.batch is None:
             return self._sample1(k)
         n = self.noise.next()
-        sn = self.snap
-        psi_i = sn[:, M.PSI] + self.delta
-        acc = (sn[:, M.V] - self.snap_prev_v) / self.dt
-        psi_q, phi_q, gyro, accel = self.imu.read(psi_i, sn[:, M.PHI], sn[:, M.DPSI],
-                                                  sn[:, M.DPHI], acc, n[:, :5], self.noise.bias)
+        if self._imu_held is None:  # a new IMU output since the last sample
+            sn = self.snap
+            psi_i = sn[:, M.PSI] + self.delta
+            acc = (sn[:, M.V] - self.snap_prev_v) / self.snap_interval
+            self._imu_held = self.imu.read(psi_i, sn[:, M.PHI], sn[:, M.DPSI], sn[:, M.DPHI],
+                                           acc, n[:, :5], self.noise.bias)
+        psi_q, phi_q, gyro, accel = self._imu_held
         outs = M.outputs(self.p, self.X)
         cl, cr = self.enc.read(outs["enc_l"], outs["enc_r"], self.noise.enc_offset)
         fl, fr = self.fsr.read(self.hands[0], self.hands[1], n[:, 5:9])
@@ -206,9 +229,11 @@ class PlantSimCore:
         s_, psi_, phi_, v_, dpsi_, dphi_ = self.snap[0, :6].tolist()  # S, PSI, PHI, V, DPSI, DPHI
         x = self._x1 if self._x1 is not None else self.X[0].tolist()
         self._x1 = x
-        acc = (v_ - float(self.snap_prev_v[0])) / self.dt
-        psi_q, phi_q, gyro, accel = self.imu.read1(psi_ + self._delta1, phi_, dpsi_, dphi_, acc,
-                                                   n, self._bias1)
+        if self._imu_held is None:  # a new IMU output since the last sample
+            acc = (v_ - float(self.snap_prev_v[0])) / self.snap_interval
+            self._imu_held = self.imu.read1(psi_ + self._delta1, phi_, dpsi_, dphi_, acc, n,
+                                            self._bias1)
+        psi_q, phi_q, gyro, accel = self._imu_held
         r, hw = self._r1, self._hw1
         s, psi, phi = x[0], x[1], x[2]
         enc_l = (s - hw * phi) / r - psi
@@ -263,6 +288,9 @@ class PlantSimCore:
         snap_at = round((tick - t0) / (self.h * NS)) if tick > t0 else -1
         if snap_at >= 0:
             self.snap_prev_v = self.snap[:, M.V].copy()
+            t_snap = self.k * self.dt + snap_at * self.h
+            self.snap_interval, self.snap_t = t_snap - self.snap_t, t_snap
+            self._imu_held = None
             snap = self.snap  # overwritten in place by the kernel
         else:
             snap = self._nosnap

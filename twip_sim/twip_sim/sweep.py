@@ -2,7 +2,10 @@
 
 Grid (config/design.yaml ``design.sweep``): f_bw in [0, 3] N m s/rad, l in [0.2, 0.4] m,
 M in [13, 15] kg, ten sections each -> 1331 plants, crossed with balance-point offsets and
-sensor-noise seeds. All runs advance together: one batched PlantSimCore (compiled kernel, both
+sensor-noise seeds. The range goes straight into the per-motor f_bw, and the yaw channel's
+f_bw_yaw stays nominal (``params.section3_grid``, which ``twip design`` uses, halves the range
+per motor and scales f_bw_yaw with it): the harsher pitch set; position_hold excites yaw only
+through sensor noise (docs/simulation.md). All runs advance together: one batched PlantSimCore (compiled kernel, both
 CPU cores) and the same control cores holding (N,) states (offline.run_batch, bit-identical to
 one-plant runs). A run is *balanced* if |psi| stays below 30 deg, *settled* if psi ends and
 stays within the 0.475 deg band around its balance point (Table 2's settling definition).
@@ -48,7 +51,9 @@ def run(params="paper", balance_points_deg=(0.0, 1.0), seeds=(0,), scenario="pos
            for k in ("f_bw", "l", "M")}
     batch = base.replace(**rep)
     bps = np.repeat([c[0] for c in combos], n_pl)
-    run_seeds = [int(1_000_003 * c[1] + i) for c in combos for i in idx]  # one stream per run
+    # one noise stream per plant and seed, shared by its balance-point offsets (common random
+    # numbers: the offsets are compared on the same noise)
+    run_seeds = [int(1_000_003 * c[1] + i) for c in combos for i in idx]
     design, control, sim = offline.parse_sets(sets)
     rec = offline.run_batch(scenario, batch, run_seeds, bps, noise=noise, design_cfg=design,
                             control_overrides=control, sim_overrides=sim)
