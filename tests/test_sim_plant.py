@@ -242,3 +242,18 @@ def test_above_the_imu_rate_a_held_output_is_read_again_not_re_noised(env):
     assert len({repr(x) for x in imu[::2]}) == 4
     enc = [d.encoder_counts for d in rd]
     assert enc[2] != enc[3] or enc[4] != enc[5]  # the MCU samples every period
+
+
+def test_the_accelerometer_has_the_centripetal_term_and_clips_at_the_fusion_range(env):
+    from twip_sim.sensors import ACCEL_RANGE_MPS2, ImuModel
+    imu = ImuModel(env[1]["imu"], noise=False)
+    z5, z3 = [0.0] * 5, [0.0] * 3
+    one = imu.read1(0.0, 0.0, 0.0, 0.5, 0.0, z5, z3, 9.81, v=0.4)[3]
+    assert one == pytest.approx((0.0, 0.2, 9.81), abs=1e-12)  # v dphi to the left, +y
+    hard = imu.read1(0.0, 0.0, 0.0, 0.0, 100.0, z5, z3, 9.81, v=0.0)[3]
+    assert hard[0] == ACCEL_RANGE_MPS2 == pytest.approx(39.2266)  # +-4 g in NDOF
+    many = imu.read(np.zeros(2), np.zeros(2), np.zeros(2), np.array([0.5, 0.0]),
+                    np.array([0.0, 100.0]), np.zeros((2, 5)), np.zeros((2, 3)), 9.81,
+                    np.array([0.4, 0.0]))[3]
+    assert [float(a[0]) for a in many] == pytest.approx(list(one), abs=1e-12)
+    assert [float(a[1]) for a in many] == pytest.approx(list(hard), abs=1e-12)

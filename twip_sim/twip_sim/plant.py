@@ -165,6 +165,7 @@ class PlantSimCore:
             self._bias1 = self.noise.bias.tolist()
             self._off1 = self.noise.enc_offset.tolist()
             self._r1 = float(self.p.r)
+            self._g1 = float(self.p.g)
             self._hw1 = float(self.p.W) / 2.0
             self._d1 = float(self.p.d_handrail)
             self._hands1 = (0.0, 0.0)
@@ -215,7 +216,7 @@ class PlantSimCore:
             psi_i = sn[:, M.PSI] + self.delta
             acc = (sn[:, M.V] - self.snap_prev_v) / self.snap_interval
             self._imu_held = self.imu.read(psi_i, sn[:, M.PHI], sn[:, M.DPSI], sn[:, M.DPHI],
-                                           acc, n[:, :5], self.noise.bias)
+                                           acc, n[:, :5], self.noise.bias, self.p.g, sn[:, M.V])
         psi_q, phi_q, gyro, accel = self._imu_held
         outs = M.outputs(self.p, self.X)
         cl, cr = self.enc.read(outs["enc_l"], outs["enc_r"], self.noise.enc_offset)
@@ -232,7 +233,7 @@ class PlantSimCore:
         if self._imu_held is None:  # a new IMU output since the last sample
             acc = (v_ - float(self.snap_prev_v[0])) / self.snap_interval
             self._imu_held = self.imu.read1(psi_ + self._delta1, phi_, dpsi_, dphi_, acc, n,
-                                            self._bias1)
+                                            self._bias1, self._g1, v_)
         psi_q, phi_q, gyro, accel = self._imu_held
         r, hw = self._r1, self._hw1
         s, psi, phi = x[0], x[1], x[2]

@@ -4,8 +4,9 @@
   before the control sample is what the sample sees: the plant core captures the state at the
   IMU tick), white angle noise, gyro noise from the datasheet density over the filter bandwidth,
   a constant gyro bias per run, quantization 1/16 deg and 1/16 dps, packed as the device message
-  carries it: quaternion of the quantized Euler angles, gyro in rad/s, accelerometer (gravity and
-  forward acceleration in imu_link) in m/s^2.
+  carries it: quaternion of the quantized Euler angles, gyro in rad/s, accelerometer (gravity,
+  the forward acceleration between the last two IMU ticks and the centripetal v dphi, in
+  imu_link) in m/s^2, clipped at the fusion modes' +-4 g.
 - Absolute wheel encoders: wheel angle relative to the body, ``counts_per_rev`` counts per turn,
   a random zero offset per wheel (absolute encoders read an arbitrary angle at start), floor.
 - Handrail FSRs: the grip force through the FSR curve (twip_drivers.cores.force.FsrCurve, the
@@ -27,6 +28,9 @@ IMU_KEYS = ("output_rate_hz", "angle_lsb_deg", "gyro_lsb_dps", "accel_lsb_mps2",
             "angle_noise_deg", "gyro_noise_density_dps_rthz", "gyro_bandwidth_hz",
             "gyro_bias_dps")
 FSR_KEYS = ("noise_counts", "force_noise_rel")
+
+# BNO055 datasheet 3.5.2: in the fusion modes (NDOF) the accelerometer range is fixed at +-4 g
+ACCEL_RANGE_MPS2 = 4.0 * 9.80665
 
 # channels of one control sample's noise draw
 N_IMU, N_FSR = 5, 4
@@ -81,8 +85,11 @@ class ImuModel:
             p["gyro_bandwidth_hz"])
         self.bias_sd = k * math.radians(p["gyro_bias_dps"])
 
-    def read(self, psi, phi, dpsi, dphi, acc_fwd, n, bias, g=9.81):
+    def read(self, psi, phi, dpsi, dphi, acc_fwd, n, bias, g=9.81, v=0.0):
         """Quantized device outputs for the true IMU-frame state; n: (.., 5) standard normals.
+        ``acc_fwd``: the forward acceleration, ``v`` the forward speed (the lateral component is
+        the centripetal v dphi); ``g`` the plant's gravity. The accelerometer clips at
+        ``ACCEL_RANGE_MPS2``.
 
         Returns (psi_q, phi_q, gyro (x, y, z), accel (x, y, z)), arrays or floats.
         """
@@ -97,13 +104,15 @@ class ImuModel:
         q = self.angle_lsb
         gq = self.gyro_lsb
         ax = cp * acc_fwd - g * sp
+        ay = np.asarray(v) * dphi
         az = sp * acc_fwd + g * cp
+        r = ACCEL_RANGE_MPS2
         return (_quant(psi_m, q), _quant(phi_w, q),
                 (_quant(wx, gq), _quant(wy, gq), _quant(wz, gq)),
-                (_quant(ax, self.acc_lsb), 0.0 * ax, _quant(az, self.acc_lsb)))
+                tuple(np.clip(_quant(a, self.acc_lsb), -r, r) for a in (ax, ay, az)))
 
 
-    def read1(self, psi, phi, dpsi, dphi, acc_fwd, n, bias, g=9.81):
+    def read1(self, psi, phi, dpsi, dphi, acc_fwd, n, bias, g=9.81, v=0.0):
         """``read`` for one plant with Python floats (n, bias: sequences); same arithmetic."""
         a, gs, bs = self.angle_sd, self.gyro_sd, self.bias_sd
         psi_m = psi + a * n[0]
@@ -115,10 +124,12 @@ class ImuModel:
         phi_w = (phi_m + math.pi) % (2 * math.pi) - math.pi
         q, gq, aq = self.angle_lsb, self.gyro_lsb, self.acc_lsb
         ax = cp * acc_fwd - g * sp
+        ay = v * dphi
         az = sp * acc_fwd + g * cp
+        r = ACCEL_RANGE_MPS2
         return (round(psi_m / q) * q, round(phi_w / q) * q,
                 (round(wx / gq) * gq, round(wy / gq) * gq, round(wz / gq) * gq),
-                (round(ax / aq) * aq, 0.0, round(az / aq) * aq))
+                tuple(max(-r, min(r, round(a / aq) * aq)) for a in (ax, ay, az)))
 
 
 class EncoderModel:
