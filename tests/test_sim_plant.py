@@ -257,3 +257,26 @@ def test_the_accelerometer_has_the_centripetal_term_and_clips_at_the_fusion_rang
                     np.array([0.4, 0.0]))[3]
     assert [float(a[0]) for a in many] == pytest.approx(list(one), abs=1e-12)
     assert [float(a[1]) for a in many] == pytest.approx(list(hard), abs=1e-12)
+
+
+def test_an_open_fsr_reads_adc_noise_which_the_driver_floors_to_zero(env):
+    """No hand: the FSR is open (0 V), but the ADC's noise is there (it read exactly 0 counts,
+    so the driver's min_counts floor was never exercised in simulation)."""
+    from twip_drivers.cores.force import FsrCurve
+    from twip_sim.sensors import FsrModel
+    p, scfg, cfg = env
+    fsr_cfg = cfg["force_driver"]["devices"]["fsr"]
+    model = FsrModel(FsrCurve.from_params(fsr_cfg), scfg["fsr"], noise=True)
+    fc = ForceConverter.from_params(fsr_cfg)
+    n = np.random.default_rng(7).standard_normal((2000, 4))
+    one = [model.read1(0.0, 0.0, row) for row in n.tolist()]
+    counts = np.array(one)
+    assert 0.2 < np.mean(counts > 0) < 0.6  # rounding of N(0, 2 counts), clipped at 0
+    # the 8-count floor is 4 sigma: almost every reading is 0 N, the rest a few mN (no walk:
+    # Eq. 32 needs 2 N on both grips, a turn 0.3 N)
+    forces = np.array([fc.step(*c) for c in one])
+    below = counts < fc.curve.min_counts
+    assert np.all(forces[below] == 0.0) and np.mean(~below) < 1e-3
+    assert np.all(forces[~below] < 0.01)
+    batch = model.read(np.zeros(2000), np.zeros(2000), n)  # the batch path, same numbers
+    assert np.array_equal(np.stack(batch, axis=1), counts)

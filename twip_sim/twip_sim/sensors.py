@@ -10,7 +10,9 @@
 - Absolute wheel encoders: wheel angle relative to the body, ``counts_per_rev`` counts per turn,
   a random zero offset per wheel (absolute encoders read an arbitrary angle at start), floor.
 - Handrail FSRs: the grip force through the FSR curve (twip_drivers.cores.force.FsrCurve, the
-  driver inverts the same curve), force-proportional and ADC noise, rounding, 0..full scale.
+  driver inverts the same curve), force-proportional and ADC noise, rounding, 0..full scale. With
+  no hand the FSR is open (0 V) and the ADC's noise alone is read: the driver's ``min_counts``
+  floor (8 counts, 4 sigma) turns it into 0 N, bar a few mN once in a few thousand readings.
 
 Noise comes from a per-run ``numpy.random.Generator`` (PCG64, seeded), drawn in fixed-size blocks
 in a fixed order, so a run with seed s gives the same numbers alone or as member of a batch.
@@ -164,7 +166,7 @@ class FsrModel:
         out = []
         for f, a, b in ((f_l, n[..., 0], n[..., 1]), (f_r, n[..., 2], n[..., 3])):
             c = self.curve.counts(np.asarray(f) * (1.0 + self.sd_rel * a))
-            c = np.where(c > 0, c + self.sd_counts * b, 0.0)
+            c = c + self.sd_counts * b  # the ADC's noise also with no hand (an open FSR: 0 V)
             out.append(np.clip(np.round(c), 0.0, self.curve.n))
         return out[0], out[1]
 
@@ -173,12 +175,10 @@ class FsrModel:
         out = []
         top = self.curve.n
         for f, a, b in ((f_l, n[0], n[1]), (f_r, n[2], n[3])):
-            if f <= 0.0:  # an FSR senses pressure only: open circuit, 0 counts
-                out.append(0.0)
-                continue
-            c = self.curve.counts1(f * (1.0 + self.sd_rel * a))
-            c = c + self.sd_counts * b if c > 0 else 0.0
-            c = float(round(c))
+            # an FSR senses pressure only (open circuit, 0 V, at no force); the ADC's noise is
+            # there either way, and the driver's min_counts floor reads it as 0 N
+            c = self.curve.counts1(f * (1.0 + self.sd_rel * a)) if f > 0.0 else 0.0
+            c = float(round(c + self.sd_counts * b))
             out.append(0.0 if c < 0.0 else (top if c > top else c))
         return out[0], out[1]
 
