@@ -470,6 +470,18 @@ def test_intent_turns_only_with_both_hands_on_the_handrail():
             **cfg["handrail_intent"]["intent"], "min_grip_n": 2.5}}}))
 
 
+def test_intent_refuses_non_finite_grip_forces_whatever_their_order():
+    # min(3, nan) is 3 but min(nan, 3) is nan: Eq. (32) must not decide on the argument order
+    cfg = CC.load_control_config()
+    for f_l, f_r in ((3.0, math.nan), (math.nan, 3.0), (math.inf, 3.0)):
+        it = CC.build_intent(cfg)
+        with pytest.raises(ParamError, match="not all finite"):
+            it.step(f_l, f_r)
+        assert it.step(3.0, 3.0).v_ff > 0.0  # the refused sample left no state behind
+    with pytest.raises(ParamError, match="not all finite"):
+        CC.build_intent(cfg).step(np.array([3.0, 3.0]), np.array([3.0, math.nan]))
+
+
 def _stop_ramp_p_ref(wheels: bool):
     """p_ref of a cascade through a walk at 0.4 m/s, then the supervisor's stop ramp
     (walker_release False) to v_ff = 0 and 20 samples more, the robot still rolling at 0.4 m/s:

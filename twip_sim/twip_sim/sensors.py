@@ -129,9 +129,11 @@ class ImuModel:
         ay = v * dphi
         az = sp * acc_fwd + g * cp
         r = ACCEL_RANGE_MPS2
+        ax, ay, az = round(ax / aq) * aq, round(ay / aq) * aq, round(az / aq) * aq
         return (round(psi_m / q) * q, round(phi_w / q) * q,
                 (round(wx / gq) * gq, round(wy / gq) * gq, round(wz / gq) * gq),
-                tuple(max(-r, min(r, round(a / aq) * aq)) for a in (ax, ay, az)))
+                (-r if ax < -r else (r if ax > r else ax), -r if ay < -r else (r if ay > r else ay),
+                 -r if az < -r else (r if az > r else az)))
 
 
 class EncoderModel:

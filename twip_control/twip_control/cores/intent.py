@@ -124,7 +124,17 @@ class IntentCore:
         self.goto.reset()
 
     def step(self, f_l: float, f_r: float, odom=None) -> MotionCommand:
-        """Grip forces F_l, F_r (N) [+ odometry (x, y, yaw) in go-to mode] -> MotionCommand."""
+        """Grip forces F_l, F_r (N) [+ odometry (x, y, yaw) in go-to mode] -> MotionCommand.
+
+        Non-finite forces are refused (ParamError): with one grip NaN, Eq. (32)'s min() would
+        decide on the order of its arguments (min(3, nan) is 3) and walk at a NaN speed."""
+        if is_batch(f_l) or is_batch(f_r):
+            finite = bool(np.all(np.isfinite(f_l)) and np.all(np.isfinite(f_r)))
+        else:  # the one-plant fast path: plain floats
+            finite = math.isfinite(f_l) and math.isfinite(f_r)
+        if not finite:
+            raise ParamError(f"handrail_intent: grip forces F_l={f_l!r}, F_r={f_r!r} are not "
+                             "all finite")
         f, t = handrail_force_torque(f_l, f_r, self.threshold, self.d)
         self.force, self.torque = f, t
         if self.mode == "goto":
