@@ -409,19 +409,28 @@ class ShellNode(Node):
         """Override to add node-specific values."""
         return {}
 
+    def diagnostics_level(self) -> tuple:
+        """(level, message) of /diagnostics: ERROR after a handler error, WARN after missed
+        deadlines or rejected messages, else OK. Override to add a node's own rules (call this
+        for the shared ones)."""
+        rejected = sum(v for k, v in self.counts.items() if k.endswith(".rejected"))
+        if any(v for k, v in self.counts.items() if k.endswith(".handler_errors")):
+            return DiagnosticStatus.ERROR, self.last_error
+        if self.missed_deadlines or rejected:
+            return DiagnosticStatus.WARN, (self.last_error or "missed deadlines")
+        return DiagnosticStatus.OK, "ok"
+
+    def diagnostics_stamp(self) -> int:
+        """The stamp of a /diagnostics report published without one: the node's clock."""
+        return self.now_ns()
+
     def publish_diagnostics(self, stamp_ns: Optional[int] = None) -> None:
-        stamp_ns = self.now_ns() if stamp_ns is None else stamp_ns
+        stamp_ns = self.diagnostics_stamp() if stamp_ns is None else stamp_ns
         values = dict(self.counts)
         values["missed_deadlines"] = self.missed_deadlines
         values["ready"] = int(self.started or self.ready())
         values.update(self.diagnostics_values())
-        rejected = sum(v for k, v in self.counts.items() if k.endswith(".rejected"))
-        if any(v for k, v in self.counts.items() if k.endswith(".handler_errors")):
-            level, message = DiagnosticStatus.ERROR, self.last_error
-        elif self.missed_deadlines or rejected:
-            level, message = DiagnosticStatus.WARN, (self.last_error or "missed deadlines")
-        else:
-            level, message = DiagnosticStatus.OK, "ok"
+        level, message = self.diagnostics_level()
         if self.last_error:
             values["last_error"] = self.last_error
         self._diag_pub.publish(cv.diagnostics_to_msg(max(0, stamp_ns), self.get_name(), level,

@@ -86,7 +86,6 @@ from rclpy.signals import SignalHandlerOptions
 from twip_bringup.bag import metadata as md
 from twip_bringup.bag.writer import RUN_INFO_RECORD, BagWriter
 from twip_msgs_py import contract
-from twip_msgs_py import convert as cv
 from twip_msgs_py.node_tools import ConfigError, ParamSpec, ShellNode
 from twip_msgs_py.qos import qos_profile
 
@@ -348,22 +347,16 @@ class RecorderNode(ShellNode):
             out[f"{n}.lost"] = c.lost
         return out
 
-    def publish_diagnostics(self, stamp_ns: Optional[int] = None) -> None:
-        """ShellNode's report with the recorder's level: WARN while anything was lost."""
-        values = dict(self.counts)
-        values["missed_deadlines"] = self.missed_deadlines
-        values["ready"] = 1
-        values.update(self.diagnostics_values())
+    def diagnostics_level(self) -> tuple:
+        """The recorder's level: WARN while anything was lost."""
         lost = self.lost_by_topic()
         if lost:
-            level = DiagnosticStatus.WARN
-            message = f"lost {sum(lost.values())} messages: " + ", ".join(
+            return DiagnosticStatus.WARN, f"lost {sum(lost.values())} messages: " + ", ".join(
                 f"{n} {k}" for n, k in sorted(lost.items(), key=lambda it: -it[1]))
-        else:
-            level, message = DiagnosticStatus.OK, f"recording {len(self.topics)} topics"
-        stamp = self.graph_time_ns() if stamp_ns is None else stamp_ns
-        self._diag_pub.publish(cv.diagnostics_to_msg(max(0, stamp), self.get_name(), level,
-                                                     message[:200], values))
+        return DiagnosticStatus.OK, f"recording {len(self.topics)} topics"
+
+    def diagnostics_stamp(self) -> int:
+        return self.graph_time_ns()
 
     def _update_custom_data(self) -> None:
         self.writer.custom_data.update({

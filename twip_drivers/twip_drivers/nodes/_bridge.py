@@ -15,7 +15,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from twip_drivers.cores._params import DeviceParamError
-from twip_drivers.cores.stamps import grid_ns  # noqa: F401 (the bridges' grid stamp)
 from twip_msgs_py import convert as cv
 from twip_msgs_py.node_tools import ConfigError, ParamSpec, ShellNode, declare_params
 
@@ -133,20 +132,14 @@ class BridgeNode(ShellNode):
         prev = getattr(self, "_prev_faults", {})
         grew = sorted(k for k in FAULT_COUNTERS if counters.get(k, 0) > prev.get(k, 0))
         self._prev_faults = {k: counters.get(k, 0) for k in FAULT_COUNTERS}
-        rejected = sum(v for k, v in self.counts.items() if k.endswith(".rejected"))
         dev_err = (getattr(self.backend, "last_error", "") or
                    (self.backend.link.last_error if self.backend is not None else ""))
+        level, message = self.diagnostics_level()  # the shared rules (ShellNode)
         if not self.link_ok():
             level, message = DiagnosticStatus.ERROR, f"port closed: {dev_err or 'not opened'}"
-        elif any(v for k, v in self.counts.items() if k.endswith(".handler_errors")):
-            level, message = DiagnosticStatus.ERROR, self.last_error  # as ShellNode reports it
-        elif grew:
+        elif level != DiagnosticStatus.ERROR and grew:
             level, message = DiagnosticStatus.WARN, f"serial faults: {', '.join(grew)}" + (
                 f"; {dev_err}" if dev_err else "")
-        elif self.missed_deadlines or rejected:
-            level, message = DiagnosticStatus.WARN, self.last_error or "missed deadlines"
-        else:
-            level, message = DiagnosticStatus.OK, "ok"
         if self.last_error:
             values["last_error"] = self.last_error
         if dev_err:
