@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import sys
 
+from twip_drivers.cores.stamps import grid_ns
 from twip_drivers.nodes._bridge import (GRID_POLL_S, BridgeNode, build_backend, declare_serial,
-                                        devices_config, grid_ns)
+                                        devices_config)
 from twip_drivers.serial.factory import (IMU_DEFAULTS, imu_backend_from_params,
                                          imu_reading_to_device)
 from twip_msgs_py import convert as cv

@@ -19,9 +19,9 @@ import sys
 from rclpy.clock import Clock, ClockType
 
 from twip_control.safety.watchdog import CommandWatchdog
-from twip_drivers.cores.stamps import ClockStamper, mcu_time_stamp
+from twip_drivers.cores.stamps import ClockStamper, grid_ns, mcu_time_stamp
 from twip_drivers.nodes._bridge import (GRID_POLL_S, BridgeNode, build_backend, declare_serial,
-                                        devices_config, grid_ns)
+                                        devices_config)
 from twip_drivers.serial.factory import MCU_DEFAULTS, mcu_backend_from_params
 from twip_msgs_py import convert as cv
 from twip_msgs_py.node_tools import ConfigError, ParamSpec, run_node
