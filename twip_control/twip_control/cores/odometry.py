@@ -48,8 +48,7 @@ class Odometry:
         self.s0 = None
         self.state = None
         self._yaw_raw = None
-        self._bridged = False  # the last sample was carried on without wheels
-        self.dt_bridge = 0.0
+        self._bridge_dt = None  # the last sample was carried on without wheels: its dt
 
     def step(self, psi, dpsi, phi, dphi, enc_l, enc_r, denc_l, denc_r) -> OdomState:
         r = self.r
@@ -64,9 +63,9 @@ class Odometry:
             prev = self.state
             yaw = prev.yaw + wrap_pi(phi - self._yaw_raw)
             self._yaw_raw = phi
-            if self._bridged:  # the wheels are back: carry on from the bridged path length
-                self._bridged = False
-                self.s0 = s_abs - (prev.s + 0.5 * (prev.v + v) * self.dt_bridge)
+            if self._bridge_dt is not None:  # the wheels are back: carry on from the bridge
+                self.s0 = s_abs - (prev.s + 0.5 * (prev.v + v) * self._bridge_dt)
+                self._bridge_dt = None
             s = s_abs - self.s0
             ds = s - prev.s
             mid = 0.5 * (prev.yaw + yaw)
@@ -103,7 +102,7 @@ class Odometry:
         mid = 0.5 * (prev.yaw + yaw)
         c, sn = (np.cos(mid), np.sin(mid)) if is_batch(mid) else (math.cos(mid), math.sin(mid))
         s = prev.s + ds
-        self._bridged, self.dt_bridge = True, dt
+        self._bridge_dt = dt
         st = OdomState(s, v, prev.x + ds * c, prev.y + ds * sn, yaw, dphi, psi, dpsi)
         self.state = st
         return st
