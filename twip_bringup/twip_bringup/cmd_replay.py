@@ -90,11 +90,11 @@ def _describe_base(base) -> str:
         if lo / 1e9 > WALL_CLOCK_FROM_S:
             utc = datetime.datetime.fromtimestamp(lo / 1e9, datetime.timezone.utc)
             when += f" (wall clock, from {utc:%Y-%m-%d %H:%M:%S} UTC)"
-    counts = collections.Counter(bm.topic for bm, _ in base)
-    return f"{when}: " + ", ".join(f"{t} ({n})" for t, n in sorted(counts.items()))
+    return f"{when}: {_topic_counts(base)}"
 
 
-def _skipped(base) -> str:
+def _topic_counts(base) -> str:
+    """'topic (n), ...' of a time base's messages."""
     counts = collections.Counter(bm.topic for bm, _ in base)
     return ", ".join(f"{t} ({n})" for t, n in sorted(counts.items()))
 
@@ -128,7 +128,7 @@ def one_time_base(pairs, skip_others: bool = False, warn=None) -> list:
             continue
         if b[-1][1] == 0:
             warn(f"--timing stamp: skipping {len(b)} message(s) stamped 0 (no time set, e.g. "
-                 f"readiness reports before the run) on {_skipped(b)}: the other stamps start "
+                 f"readiness reports before the run) on {_topic_counts(b)}: the other stamps start "
                  f"{keep[0][1] / 1e9:.6g} s later")
         else:
             warn(f"--timing stamp: --skip-other-time-bases: skipping {len(b)} message(s) of "
