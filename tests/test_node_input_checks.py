@@ -143,7 +143,8 @@ def test_a_failing_handler_is_counted_and_the_node_keeps_running():
 
 
 def test_a_goal_stamped_far_ahead_is_refused_an_old_one_is_not():
-    from twip_control.nodes.handrail_intent import parse_goal
+    def parse_goal(msg, now_ns, max_future):  # as handrail_intent subscribes: check_age "future"
+        return cv.goal_from_msg(msg, now_ns=now_ns, max_age=math.inf, max_future=max_future)
     now = 30_000_000_000
     q = cv.pitch_yaw_to_quat(0.0, 0.5)
     old = cv.goal_to_msg(0, 1.0, 2.0, 0.5)

@@ -354,11 +354,14 @@ class ShellNode(Node):
         """True within ``window_s`` wall seconds of the end of a stall of this node."""
         return time.monotonic() - self.resumed_at < window_s
 
-    def subscribe(self, key: str, parse: Callable, handle: Callable, check_age: bool = True,
+    def subscribe(self, key: str, parse: Callable, handle: Callable, check_age=True,
                   required: bool = True):
         """Subscribe to ``key``; each message is parsed by ``parse(msg, now_ns, max_age,
         max_future)`` (a ``convert.*_from_msg``); a ContractError counts as a rejection and is
-        logged (throttled); a good value goes to ``handle(value)``."""
+        logged (throttled); a good value goes to ``handle(value)``. ``check_age``: True (the
+        node's max_age and max_future), "future" (any age, but not beyond max_future: a message
+        that waits for the sample of its stamp, such as a goal or the supervisor's decision) or
+        False (``parse(msg)`` only)."""
         t = contract.topic(key)
         self.counts[f"{key}.received"] = 0
         self.counts[f"{key}.rejected"] = 0
@@ -368,7 +371,8 @@ class ShellNode(Node):
             self.counts[f"{key}.received"] += 1
             try:
                 if check_age:
-                    value = parse(msg, now_ns=self.now_ns(), max_age=self.p["max_age"],
+                    max_age = math.inf if check_age == "future" else self.p["max_age"]
+                    value = parse(msg, now_ns=self.now_ns(), max_age=max_age,
                                   max_future=self.p["max_future"])
                 else:
                     value = parse(msg)

@@ -12,8 +12,8 @@ class NewestDecision:
     def __init__(self, node):
         self.node = node
         self.decision = None
-        node.subscribe("safety_state", lambda m: state_from_msg(
-            m, node.now_ns(), node.p["max_future"]), self._on, check_age=False, required=False)
+        node.subscribe("safety_state", state_from_msg, self._on, check_age="future",
+                       required=False)
         node.count("safety.override", 0)
 
     def _on(self, d: dict) -> None:

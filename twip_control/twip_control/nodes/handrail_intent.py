@@ -14,7 +14,6 @@ intent stops the walk and the position loop holds -- instead of stalling the gra
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 
@@ -24,13 +23,6 @@ from twip_msgs_py import convert as cv
 from twip_msgs_py.join import StampJoin
 from twip_msgs_py.node_tools import (ConfigError, ShellNode, Stage, build_core, declare_tree,
                                      run_node)
-
-
-def parse_goal(msg, now_ns: int, max_future: float) -> tuple:
-    """/goal_pose -> (stamp_ns, x, y, yaw). Any age is fine (an old goal applies at the next
-    sample), but a goal waits for the sample of its stamp, so one stamped beyond ``max_future``
-    (e.g. a wall-clock stamp into a sim-time graph) is refused instead of waiting for good."""
-    return cv.goal_from_msg(msg, now_ns=now_ns, max_age=math.inf, max_future=max_future)
 
 
 class HandrailIntent(ShellNode):
@@ -53,8 +45,11 @@ class HandrailIntent(ShellNode):
         self.stage = Stage(self)
         # the goal subscription first: when a goal and a sample are ready together, the
         # executor serves the goal first
-        self.subscribe("goal", lambda m: parse_goal(m, self.now_ns(), self.p["max_future"]),
-                       self._goal, check_age=False, required=False)
+        # any age (an old goal applies at the next sample), but a goal waits for the sample of
+        # its stamp: one stamped beyond max_future (e.g. a wall-clock stamp into a sim-time
+        # graph) is refused instead of waiting for good
+        self.subscribe("goal", cv.goal_from_msg, self._goal, check_age="future",
+                       required=False)
         self.subscribe("handrail_left", lambda m, **kw: cv.force_from_msg(m, "handrail_left", **kw),
                        lambda s: self._in("left", s[0], s[1]))
         self.subscribe("handrail_right",

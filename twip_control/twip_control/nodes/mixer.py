@@ -132,8 +132,7 @@ class Mixer(ShellNode):
         self._arm_state = "off"
         if self.use_sup:
             from twip_control.nodes.supervisor import state_from_msg
-            self.subscribe("safety_state", lambda m: state_from_msg(
-                m, self.now_ns(), self.p["max_future"]), self._on_safety, check_age=False)
+            self.subscribe("safety_state", state_from_msg, self._on_safety, check_age="future")
             if self.auto_arm:
                 from std_srvs.srv import Trigger
                 self._trigger = Trigger

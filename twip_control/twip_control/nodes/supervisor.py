@@ -55,21 +55,22 @@ DECISION_BOOLS = ("motors_enabled", "stop_request", "estop")
 DECISION_NUMBERS = ("v_ff", "yaw_rate_ff", "imu_age_s", "encoder_age_s", "force_age_s")
 
 
-def state_from_msg(msg, now_ns=None, max_future=None) -> dict:
+def state_from_msg(msg, now_ns=None, max_age=math.inf, max_future=None) -> dict:
     """/safety/state -> {"stamp_ns", "state", "motors_enabled", ...} (values typed back).
 
     The decision gates the motors, so it is checked like any input: a known ``state``, the
     flags True/False (not 1 or "yes"), the walk command finite, the ages numbers (inf: never
     received), and with ``now_ns`` the stamp at most ``max_future`` s ahead (a decision stamped
-    far ahead would otherwise stay the newest one for good). Raises ContractError naming the
+    far ahead would otherwise stay the newest one for good; any age by default: a late
+    decision still counts). Raises ContractError naming the
     key and the value."""
     d = cv.diagnostics_from_msg(msg)
     name = contract.topic("safety_state").name
     if NAME not in d:
         raise cv.ContractError(f"{name}: no status named {NAME!r}: {sorted(d)}")
     out = {"stamp_ns": cv.stamp_to_ns(msg.header.stamp)}
-    if now_ns is not None and max_future is not None:
-        cv.check_stamp("safety_state", out["stamp_ns"], now_ns, math.inf, max_future)
+    if max_future is not None:
+        cv.check_stamp("safety_state", out["stamp_ns"], now_ns, max_age, max_future)
     raw = d[NAME]
     for k, v in raw.items():
         if v in ("True", "False"):
