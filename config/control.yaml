@@ -72,6 +72,9 @@ handrail_intent:
   ros__parameters:
     force_timeout_s: 0.05          # wall s: grips of a sample not both in by then -> 0 N (stale
                                    # force sensors = hands off, issue 6); lockstep runs: 0.3
+    one_sided_grip_warn_s: 2.0     # sim s: one grip under min_grip_n while the other pushes
+                                   # (>= force_threshold_n) this long -> WARN on /diagnostics
+                                   # naming it (a hand off or the sensor unplugged; no walk)
     intent:
       mode: walk                   # walk (handrail forces) | goto (a goal on /goal_pose switches too)
       force_threshold_n: 2.0       # Eq. (32): F = 0 unless min(|F_l|, |F_r|) >= 2 N

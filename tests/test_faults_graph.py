@@ -175,6 +175,37 @@ def test_force_sensors_unplugged_while_walking_give_a_controlled_stop_while_bala
     assert np.max(np.abs(rec["v_left"][t >= 6.0])) > 0  # still balancing: motors on
 
 
+def test_one_grip_unplugged_while_walking_stops_the_walk_and_is_named_on_diagnostics(tmp_path):
+    """The left FSR reads 0 counts from 5 s (unplugged) while the right hand still pushes 7.5 N:
+    Eq. (32) needs both grips, so the walk stops while the robot keeps balancing, and after
+    one_sided_grip_warn_s (2 s) handrail_intent logs the silent side once and /diagnostics goes
+    WARN naming it. The supervisor still sees a hand on: no protective stop, no hands-off."""
+    rec, info, trans, bag, died, logs = _run(
+        tmp_path, "walk_assist", 8.0,
+        [{"kind": "unplug", "target": "handrail_left", "t0": 5.0, "t1": 60.0}], record=True)
+    assert died is None, died
+    t, v = rec["t"], rec["v"]
+    assert np.min(v[(t > 4.5) & (t < 5.0)]) > 0.25  # it was walking
+    assert np.max(np.abs(v[t >= 7.5])) < 0.15  # the walk stopped
+    # both hands still push the body (the fault is the sensor's): it brakes against the push
+    # within the 3 deg lean limit, as after an e-stop with hands on (0.70 m measured)
+    assert np.max(np.abs(rec["p"][t >= 5.0] - np.interp(5.0, t, rec["p"]))) < 0.85
+    assert _balanced(rec)
+    assert np.max(np.abs(rec["v_left"][t >= 6.0])) > 0  # still balancing: motors on
+    assert _states_at(trans, 8.0) == "walking", trans  # one hand on: no hands-off stop
+    warned = [ln for ln in logs if "[handrail_intent]" in ln and "the left grip has read" in ln]
+    assert len(warned) == 1, warned
+    t_warn = float(re.search(r"t=([0-9.]+) s", warned[0])[1])
+    assert 7.0 - DT <= t_warn <= 7.0 + DT, warned  # the 80th one-sided sample (5.0 s is the 1st)
+    assert "while the right pushes" in warned[0] and "unplugged" in warned[0]
+    diags = [(st.level, {kv.key: kv.value for kv in st.values})
+             for _, m in _bag(bag)[contract.topic("diagnostics").name] for st in m.status
+             if st.name == "handrail_intent"]
+    assert diags[-1][0] == 1 and diags[-1][1]["grip.one_sided"] == "left", diags[-1]
+    assert diags[-1][1]["grip.one_sided_events"] == "1"
+    assert all(d["grip.one_sided"] == "none" for _, d in diags[:3])  # OK while both pushed
+
+
 def _lost_from_5_s(tmp_path, target, duration, timeouts):
     """A recorded walk_assist run whose ``target`` device messages stop at 5 s, with the stage
     timeouts shortened (``timeouts``) so a lost sample costs ~0.15 s of wall time; asserts that
@@ -394,6 +425,12 @@ def test_fault_program_applies_each_kind_only_in_its_window_and_refuses_bad_spec
     assert fp.encoders(1.05, (5.0, 7.0), 4096) == (5.0, 7.0)  # t1 is exclusive
     assert fp.delay("imu", 1.5) == 0.04 and fp.delay("imu", 1.75) == 0.0
     assert fp.handrail(5.0, (900.0, 950.0)) == (0.0, 0.0)
+    one = FaultProgram.from_spec([
+        {"kind": "unplug", "target": "handrail_left", "t0": 1.0, "t1": 2.0},
+        {"kind": "unplug", "target": "handrail_right", "t0": 1.5, "t1": 3.0, "value": 7}])
+    assert [one.handrail(t, (900.0, 950.0)) for t in (0.9, 1.0, 1.5, 2.0, 3.0)] == [
+        (900.0, 950.0), (0.0, 950.0), (0.0, 7.0), (900.0, 7.0), (900.0, 950.0)]
+    assert one.counts == {"unplug/handrail_left": 2, "unplug/handrail_right": 2}
     assert fp.dropped("imu", 9.05) and not fp.dropped("imu", 9.1)
     assert fp.counts["bias/imu"] == 1 and fp.counts["glitch/encoders"] == 1
     hold = FaultProgram.from_spec([{"kind": "pause", "target": "clock", "t0": 2.0, "t1": 2.01,
@@ -411,6 +448,8 @@ def test_fault_program_applies_each_kind_only_in_its_window_and_refuses_bad_spec
                       ('[{"kind": "dropout", "target": "imu", "t0": 0}]', "t1"),
                       ('[{"kind": "pause", "target": "clock", "t0": 0, "t1": 1}]', "value"),
                       ('[{"kind": "pause", "target": "imu", "t0": 0, "t1": 1, "value": 1}]',
+                       "target"),
+                      ('[{"kind": "dropout", "target": "handrail_left", "t0": 0, "t1": 1}]',
                        "target"),
                       ('[{"kind": "dropout", "target": "imu", "t0": 0, "t1": 1, "x": 1}]', "x"),
                       ("no/such/file.yaml", "file")):

@@ -133,6 +133,27 @@ def test_grip_hysteresis_and_nonfinite_force():
         GripParams(on_threshold=1.0, off_threshold=2.0)
 
 
+def test_one_sided_grip_names_the_silent_side_only_after_it_lasted():
+    from twip_control.safety.grip import OneSidedGrip
+    g = OneSidedGrip(push_n=2.0, silent_n=0.3, warn_samples=3)
+    assert [g.step(0.0, 7.5) for _ in range(3)] == ["", "", "left"]
+    assert g.step(0.29, -7.5) == "left"  # the sign of a force does not matter
+    assert g.step(0.3, 7.5) == ""  # both grips read: cleared at once
+    assert [g.step(7.5, 0.0) for _ in range(2)] == ["", ""]
+    assert g.step(0.0, 7.5) == ""  # the other side starts its own count
+    assert [g.step(7.5, float("nan")) for _ in range(3)] == ["", "", "right"]  # NaN: silent
+    assert g.step(1.9, 0.0) == ""  # below push_n: not pushing (hands off, not one-sided)
+    assert g.step(0.0, 0.0) == "" and g.side == ""
+    g.step(7.5, 0.0), g.step(7.5, 0.0), g.step(7.5, 0.0)
+    g.reset()
+    assert g.side == "" and g.step(7.5, 0.0) == ""
+    for bad in ({"push_n": 2.0, "silent_n": 2.0, "warn_samples": 1},
+                {"push_n": 2.0, "silent_n": -0.1, "warn_samples": 1},
+                {"push_n": 2.0, "silent_n": 0.3, "warn_samples": 0}):
+        with pytest.raises(ValueError, match="one-sided grip"):
+            OneSidedGrip(**bad)
+
+
 @pytest.mark.parametrize("key,value", [("v_max_forward", 50.0), ("accel_max", 100.0),
                                        ("v_max_backward", 0.6), ("yaw_rate_max", 10.0)])
 def test_walk_limits_beyond_a_walkers_pace_are_refused(key, value):

@@ -13,8 +13,9 @@ Kinds (``target``: ``imu``, ``encoders`` or ``handrail``; active for ``t0 <= t <
 - ``bias`` (imu): ``value`` rad added to the pitch (a BNO055 fusion offset step).
 - ``glitch`` (encoders): the counts read ``counts_per_rev + value`` (an impossible count, as a
   corrupted read gives), so the driver must reject it.
-- ``unplug`` (handrail): both FSR ADC channels read ``value`` counts (default 0: the divider's
-  pull-down once the sensor is unplugged).
+- ``unplug`` (``handrail``: both grips; ``handrail_left`` / ``handrail_right``: one): the FSR ADC
+  channel reads ``value`` counts (default 0: the divider's pull-down once the sensor is
+  unplugged).
 - ``pause`` (clock): plant_sim holds each sample of the window for ``value`` wall seconds before
   publishing it, logging ``fault pause: ...`` first. Sim time stands still meanwhile, so a test
   can act on the graph (SIGKILL a node) at a known sample whatever the machine's speed.
@@ -32,7 +33,7 @@ from typing import Iterable, Optional, Sequence
 
 TARGETS = ("imu", "encoders", "handrail")
 KINDS = {"dropout": TARGETS, "delay": TARGETS, "bias": ("imu",), "glitch": ("encoders",),
-         "unplug": ("handrail",), "pause": ("clock",)}
+         "unplug": ("handrail", "handrail_left", "handrail_right"), "pause": ("clock",)}
 MAX_DELAY_S = 0.5  # wall s: beyond this a lockstep sample would hit plant_sim's deadline anyway
 MAX_PAUSE_S = 60.0  # wall s per held sample
 
@@ -167,5 +168,10 @@ class FaultProgram:
         return (bad, bad)
 
     def handrail(self, t: float, adc: Sequence[float]) -> tuple:
-        f = self._active("unplug", "handrail", t)
-        return tuple(adc) if f is None else (float(f.value), float(f.value))
+        left, right = (float(a) for a in adc)
+        for side in ("handrail", "handrail_left", "handrail_right"):
+            f = self._active("unplug", side, t)
+            if f is not None:
+                left = float(f.value) if side != "handrail_right" else left
+                right = float(f.value) if side != "handrail_left" else right
+        return left, right

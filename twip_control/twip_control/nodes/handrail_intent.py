@@ -11,13 +11,20 @@ are not both in ``force_timeout_s`` of wall time after its first sign (one grip,
 the cascade publishes for it) is stepped with the missing grips at 0 N -- hands off, so the
 intent stops the walk and the position loop holds -- instead of stalling the graph. Counted in
 ``join.forced``; a grip arriving after that is refused as late.
+
+One grip silent while the other pushes (``one_sided_grip_warn_s``; safety.grip.OneSidedGrip):
+the robot holds (Eq. 32 needs both grips), and /diagnostics turns WARN naming the silent side,
+with one log line when it starts and one when it ends: a hand off, or that sensor unplugged.
 """
 from __future__ import annotations
 
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticStatus
+
 from twip_control.cores.intent import IntentCore
+from twip_control.safety.grip import OneSidedGrip
 from twip_control.nodes._common import control_section, join_values
 from twip_msgs_py import convert as cv
 from twip_msgs_py.join import StampJoin
@@ -29,7 +36,7 @@ class HandrailIntent(ShellNode):
     def __init__(self):
         super().__init__("handrail_intent")
         params = declare_tree(self, control_section("handrail_intent"), "", "handrail_intent")
-        missing = sorted({"intent", "force_timeout_s"} - set(params))
+        missing = sorted({"intent", "force_timeout_s", "one_sided_grip_warn_s"} - set(params))
         if missing:
             raise ConfigError(f"handrail_intent: missing key(s) {missing} in config/control.yaml")
         self.core = build_core(self.get_name(), IntentCore.from_params, params["intent"], self.dt)
@@ -37,6 +44,13 @@ class HandrailIntent(ShellNode):
         if not self.force_timeout > 0.0:
             raise ConfigError(f"handrail_intent: force_timeout_s={self.force_timeout!r}: "
                               "must be > 0 s")
+        self.one_sided_s = float(params["one_sided_grip_warn_s"])
+        if not self.one_sided_s > 0.0:
+            raise ConfigError(f"handrail_intent: one_sided_grip_warn_s={self.one_sided_s!r}: "
+                              "must be > 0 s")
+        self.one_sided = OneSidedGrip(self.core.threshold, self.core.min_grip,
+                                      max(1, round(self.one_sided_s / self.dt)))
+        self.count("grip.one_sided_events", 0)
         self.pub = self.publisher("intent")
         self.join = StampJoin(("left", "right"))
         self.odoms: dict = {}  # stamp -> OdomSample, the last few
@@ -112,11 +126,37 @@ class HandrailIntent(ShellNode):
         self.pub.publish(cv.intent_to_msg(cv.IntentSample(stamp, cmd.e_p, cmd.phi_cmd, cmd.v_ff,
                                                           cmd.yaw_rate_ff)))
         self.stage.done(stamp)
+        self._report_one_sided(stamp, got["left"], got["right"])
         self.tick_diagnostics(stamp)
+
+    def _report_one_sided(self, stamp, f_left, f_right):
+        was = self.one_sided.side
+        side = self.one_sided.step(f_left, f_right)
+        if side == was:
+            return
+        log = self.get_logger()
+        if side:
+            self.count("grip.one_sided_events")
+            other, f, g = (("right", f_left, f_right) if side == "left"
+                           else ("left", f_right, f_left))
+            log.warning(f"t={stamp * 1e-9:.3f} s: the {side} grip has read {f:.2f} N for "
+                        f"{self.one_sided_s:g} s while the {other} pushes {g:.2f} N: no walk "
+                        f"on one grip (Eq. 32 needs both >= {self.core.threshold:g} N); is the "
+                        f"{side} hand off the handrail, or its force sensor unplugged?")
+        else:
+            log.info(f"t={stamp * 1e-9:.3f} s: the {was} grip is no longer silent alone")
+
+    def diagnostics_level(self):
+        level, message = super().diagnostics_level()
+        side = self.one_sided.side
+        if side and level == DiagnosticStatus.OK:
+            return DiagnosticStatus.WARN, (f"{side} grip silent while the other pushes: "
+                                           "hand off or sensor unplugged")
+        return level, message
 
     def diagnostics_values(self):
         return {**join_values("join", self.join), "join.forced": self.join.forced,
-                "mode": self.core.mode}
+                "mode": self.core.mode, "grip.one_sided": self.one_sided.side or "none"}
 
 
 def main(args=None) -> int:
