@@ -254,13 +254,35 @@ class ShellNode(Node):
         # Until the first sample arrives, report on a wall-clock timer whether every endpoint has
         # matched its peers: the simulator starts sample 0 only when every node says so, so no
         # sample of a lockstep run is lost to discovery.
-        from rclpy.clock import Clock, ClockType
+        from rclpy.clock import Clock, ClockType, JumpThreshold
+        from rclpy.duration import Duration
         self._ready_timer = self.create_timer(0.1, self._report_ready,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # sim time that runs backwards (/clock restarted): reported, never acted on silently
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-self.period_ns),
+                          on_clock_change=False), post_callback=self._on_time_jumped_back)
 
     # ---------------------------------------------------------------- time
     def now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
+
+    def _on_time_jumped_back(self, info) -> None:
+        """Sim time went back by more than one period: /clock restarted (plant_sim or a bag
+        replay started again) under a running graph. Why only a report: every stage keeps the
+        state of the old run (unwrapped wheel angles, integrators, hold point, the supervisor's
+        latches) and judges stamps against it, and no automatic reset of a controller is safe
+        on a robot; so the node says it loudly (an ERROR log line, /diagnostics ERROR with
+        ``clock.jumped_back``) and a new run needs a new graph. The diagnostics schedule,
+        which runs on stamps, starts again at the new time."""
+        self.count("clock.jumped_back")
+        back = -info.delta.nanoseconds * 1e-9
+        self.last_error = (f"sim time jumped back by {back:.3f} s to {self.now_ns() * 1e-9:.3f} s "
+                           "(/clock restarted): this node keeps the old run's state; restart "
+                           "the graph for a new run")
+        self.get_logger().error(self.last_error)
+        self._next_diag_ns = 0
+        self.publish_diagnostics()
 
     # ---------------------------------------------------------------- io
     def publisher(self, key: str, required: bool = True):
@@ -414,10 +436,12 @@ class ShellNode(Node):
         return {}
 
     def diagnostics_level(self) -> tuple:
-        """(level, message) of /diagnostics: ERROR after a handler error, WARN after missed
-        deadlines or rejected messages, else OK. Override to add a node's own rules (call this
-        for the shared ones)."""
+        """(level, message) of /diagnostics: ERROR after sim time jumped back or a handler
+        error, WARN after missed deadlines or rejected messages, else OK. Override to add a
+        node's own rules (call this for the shared ones)."""
         rejected = sum(v for k, v in self.counts.items() if k.endswith(".rejected"))
+        if self.counts.get("clock.jumped_back"):
+            return DiagnosticStatus.ERROR, "sim time jumped back: restart the graph"
         if any(v for k, v in self.counts.items() if k.endswith(".handler_errors")):
             return DiagnosticStatus.ERROR, self.last_error
         if self.missed_deadlines or rejected:
