@@ -13,7 +13,8 @@
         counts_per_rev: 4096       # absolute wheel encoders (Section 2); 12 bit assumed (not printed)
       fsr:
         # Handrail FSRs (ref. [38], FSR guide): R_fsr = ref_ohm (F / ref_force_n)^-exponent in a
-        # divider with divider_ohm, read by the Arduino Due's 12-bit ADC (Section 2)
+        # divider with divider_ohm, read by the Arduino Due's 12-bit ADC (the Due: Section 2;
+        # 12 bit: its datasheet, ref. [34]; the FSRs: Section 5)
         adc_full_scale: 4095.0
         divider_ohm: 10000.0
         ref_ohm: 30000.0           # ~30 kOhm at 1 N (FSR guide resistance-force curve)
@@ -37,8 +38,9 @@ cascade:
       aw_r: 1.0
     velocity:
       psi_ref_limit_deg: 3.0       # |psi_ref| <= 3 deg, Section 4.1
-      tracking_time_s: 0.15        # back-calculation time (0 = the integral time kp/ki of Eq. 15,
-                                   # 1.6 s): 0.15 s unwinds the integrator within ~6 samples
+      tracking_time_s: 0.15        # back-calculation time (0 = the integral time kp/ki, 1.6 s
+                                   # for the delivered C_v; 1 s for Eq. 15's 0.0335 (s + 1)/s):
+                                   # 0.15 s unwinds the integrator within ~6 samples
                                    # after a stop at the angle limit (walk-assist release)
       initial_psi_ref_deg: 0.0     # integrator start (the balance point is unknown: 0)
       speed_filter_tc_s: 0.2       # low-pass on the measured speed (0 = off, the paper's loop;
@@ -60,14 +62,16 @@ cascade:
       track_width_m: 0.569         # W, Table 1
 steering:
   ros__parameters:
-    voltage_limit_v: 5.0           # |V_phi| limit of the steering output (same hardware bound)
+    voltage_limit_v: 5.0           # |V_phi| limit of the steering output (ours: the paper gives
+                                   # none; the 5 V of Section 3's |V_psi| bound)
     anti_windup: observer
     aw_q: 1.0
     aw_r: 1.0
     max_heading_error_deg: 30.0    # heading reference may lead the heading by at most this much
 mixer:
   ros__parameters:
-    motor_voltage_limit_v: 5.0     # per motor |V_l|, |V_r| (pitch priority, Eq. 23-26)
+    motor_voltage_limit_v: 5.0     # per motor |V_l|, |V_r| with pitch priority (ours: Eq. 23-26
+                                   # have no saturation; 5 V as Section 3's |V_psi| bound)
 handrail_intent:
   ros__parameters:
     force_timeout_s: 0.05          # wall s: grips of a sample not both in by then -> 0 N (stale
@@ -78,7 +82,8 @@ handrail_intent:
     intent:
       mode: walk                   # walk (handrail forces) | goto (a goal on /goal_pose switches too)
       force_threshold_n: 2.0       # Eq. (32): F = 0 unless min(|F_l|, |F_r|) >= 2 N
-      sensor_half_distance_m: 0.2  # d of Eq. (33); must match the handrail (plant d_handrail)
+      sensor_half_distance_m: 0.2  # d of Eq. (33) (no value printed: 0.2 m assumed); must match
+                                   # the handrail (plant d_handrail)
       walk_reference_force_n: 15.0   # Section 5: "about 0.4 m/s when F is about 15 N"
       walk_reference_speed_mps: 0.4
       walk_speed_limit_mps: 0.5    # walk mode speed limit

@@ -7,7 +7,9 @@ plant_sim:
     params: paper                  # plant parameter set: config/plant_<name>.yaml (paper | table1)
     integration_rate_hz: 1000.0    # RK4 substeps of the nonlinear model (>= 1 kHz, issue 4)
     actuation_delay_s: 0.003       # command of sample k applied at t_k + delay (design budget 5 ms)
-    motor_voltage_limit_v: 5.0     # motor driver clamp per motor (Section 3: 5 V hardware bound)
+    motor_voltage_limit_v: 5.0     # motor driver clamp per motor (ours: Section 3 bounds the
+                                   # balance command |V_psi| <= 5 V "based on the hardware
+                                   # constraints"; the paper states no per-motor clamp)
     balance_point_deg: 0.0         # CoG offset: the IMU pitch at which the robot balances
     noise: true                    # sensor noise and bias on (quantization is always on)
     hand_push_fraction: 0.05       # share of the measured grip force that pushes the body

@@ -108,7 +108,7 @@ _TOPICS = [
           "angular.x are not velocities: the position offset e_p m and the heading offset "
           "phi_cmd rad (0 from handrail_intent; for a caller that commands a step)",
           CONTROL_RATE_HZ,
-          "handrail_intent", "The walker's intent from Eq. (32)-(33) and M_p, M_phi (Fig. 13b)."),
+          "handrail_intent", "The walker's intent: F and T of Eq. (32)-(33) as speed and yaw-rate commands (the paper's M_p, M_phi of Section 5 / Fig. 13b replaced: docs/simulation.md)."),
     Topic("goal", "/goal_pose", "geometry_msgs/msg/PoseStamped", COMMAND, FRAME_ODOM,
           "position m, orientation (yaw) in odom", None, "user / scenario",
           "Go-to-target goal (Fig. 12)."),

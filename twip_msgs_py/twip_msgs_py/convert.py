@@ -352,9 +352,12 @@ def odom_from_msg(msg: Odometry, key: str, **kw) -> OdomSample:
 class IntentSample:
     """The motion command of handrail_intent (Fig. 13b): what the position and steering loops get.
 
-    e_p: position error for the position loop, m (M_p * F in walk-assist, Eq. 32);
-    phi_cmd: steering command, rad (M_phi * T, Eq. 33, or the heading to the goal);
-    v_ff / yaw_rate_ff: optional feed-forward speed m/s / yaw rate rad/s (0 when unused).
+    e_p: position offset for the position loop, m (the paper's M_p F, Section 5 / Fig. 13b;
+         0 from handrail_intent, which replaces the paper's M_p = 0.007 by a speed command:
+         docs/simulation.md "The cores");
+    phi_cmd: heading offset, rad (the paper's M_phi T; 0 from handrail_intent, likewise);
+    v_ff / yaw_rate_ff: walk speed m/s / yaw rate rad/s commands (F of Eq. 32 and T of Eq. 33
+         through the calibrated walk mapping; the go-to planner's commands).
     """
     stamp_ns: int
     e_p: float

@@ -2,7 +2,8 @@
 
 Table 1 does not reproduce the printed channels Eq. (3) and Eq. (29) through the two-motor model.
 The paper's pitch channel behaves like ONE lumped motor (its friction and back-EMF counted once
-in the common mode), its yaw channel like two motors with a much smaller back-EMF damping. So:
+in the common mode), its yaw channel like two motors with, per motor, twice the friction and a
+back-EMF 2.6 times smaller (docs/model.md). So:
 
 1. pitch (common mode): per-motor friction f_bw = Table 1's 0.45 / 2 (the lumped value shared by
    two motors); fit K_t, K_e and J_psi to the five coefficients of Eq. (3)

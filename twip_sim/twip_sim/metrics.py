@@ -6,7 +6,9 @@ sweep or a recorded bag -- and returns the ``metrics`` object of ``twip sim --js
     psi:      rise_time_s, settling_time_s, overshoot_deg, mae_deg, rmse_deg
     position: overshoot_mm, mae_mm, rmse_mm
 
-Definitions (Section 4.2):
+Definitions (Section 4.2 defines the settling band and Eq. 20-21 the MAE/RMSE over T = 15 s;
+rise time and overshoot are not defined in the paper: ours, checked against Table 2's figures,
+docs/simulation.md "Table 2 overshoots"):
 - target: psi settles to the balance point (``psi_target``; default: the mean of psi over the
   last ``tail_fraction`` of the record, the balance point the loops found); P to ``p_target``
   (default 0, the start).
