@@ -154,3 +154,20 @@ def test_a_goal_stamped_far_ahead_is_refused_an_old_one_is_not():
     wall = cv.goal_to_msg(1_765_000_000 * 10**9, 1.0, 2.0, 0.5)  # wall clock into sim time
     with pytest.raises(cv.ContractError, match="/goal_pose: stamp .* ahead of now"):
         parse_goal(wall, now, 0.05)
+
+
+def test_a_node_declares_only_the_common_parameters_it_names():
+    import rclpy
+
+    from twip_msgs_py.node_tools import ConfigError, ShellNode
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = ShellNode("common_probe", common=("diagnostics_period",), context=ctx)
+        assert node.has_parameter("diagnostics_period") and not node.has_parameter("max_age")
+        assert node.p["max_age"] == 0.1  # the default, not a parameter
+        node.destroy_node()
+        with pytest.raises(ConfigError, match=r"common parameter\(s\) \['max_agee'\]"):
+            ShellNode("common_probe2", common=("max_agee",), context=ctx)
+    finally:
+        rclpy.shutdown(context=ctx)

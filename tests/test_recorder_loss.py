@@ -118,6 +118,15 @@ def test_recorder_reports_lost_messages(ros, tmp_path):
                         for n in (imu_t.name, hands_t.name)) and reports, 30.0,
                     "the recorder to match the publishers and report")
         assert reports[0][1] == 0 and reports[0][3]["lost"] == "0", reports[0]
+        # of the common node parameters it declares only the one it uses
+        from rcl_interfaces.srv import ListParameters
+        cli = node.create_client(ListParameters, "/recorder/list_parameters")
+        assert cli.wait_for_service(timeout_sec=10.0)
+        fut = cli.call_async(ListParameters.Request())
+        ex.spin_until_future_complete(fut, timeout_sec=10.0)
+        names = set(fut.result().result.names)
+        assert {"diagnostics_period", "queue_depth", "topics"} <= names, names
+        assert not names & {"max_age", "max_future", "deadline", "stall_gap", "recorder_node"}
         hands = [cv.force_to_msg("hands_left", (BURST + k) * 1_000_000, 1.0)
                  for k in range(HANDS)]  # stamped after every IMU message: the newest stamps
         # the first message of each publisher is in before the burst: a loss before a

@@ -228,11 +228,22 @@ def _compatible(offered, requested) -> bool:
 class ShellNode(Node):
     """A node of the graph: common parameters, validated subscriptions, counted diagnostics."""
 
-    def __init__(self, name: str, specs: Sequence[ParamSpec] = (), **kw):
+    def __init__(self, name: str, specs: Sequence[ParamSpec] = (),
+                 common: Optional[Sequence[str]] = None, **kw):
+        """``common``: the names of the COMMON_PARAMS this node uses (default: all). Only those
+        are declared, so `ros2 param list` shows no parameter that does nothing; the others
+        keep their defaults in ``self.p``."""
         super().__init__(name, **kw)
         rate = ParamSpec("design.rate_hz", design_rate_hz(), "control rate, Hz "
                          "(config/design.yaml; Section 2: T_s = 0.025 s)", lo=1.0, hi=10000.0)
-        self.p = declare_params(self, [rate] + list(COMMON_PARAMS) + list(specs))
+        names = {s.name for s in COMMON_PARAMS}
+        if common is not None and not set(common) <= names:
+            raise ConfigError(f"{name}: common parameter(s) {sorted(set(common) - names)} are "
+                              f"not among {sorted(names)}")
+        used = [s for s in COMMON_PARAMS if common is None or s.name in common]
+        self.p = declare_params(self, [rate] + used + list(specs))
+        for s in COMMON_PARAMS:
+            self.p.setdefault(s.name, s.default)
         self.dt = 1.0 / self.p["design.rate_hz"]
         self.period_ns = cv.period_to_ns(self.dt)
         self.counts: dict[str, int] = {}

@@ -197,7 +197,9 @@ class RecorderNode(ShellNode):
     """The rclpy shell: subscriptions (raw) -> BagWriter, loss counts -> /diagnostics."""
 
     def __init__(self, argv=(), **kw):
-        super().__init__(NODE_NAME, SPECS, **kw)
+        # of the common parameters only the diagnostics period applies (no stamped inputs to
+        # age, no samples to time, no recorder to wait for)
+        super().__init__(NODE_NAME, SPECS, common=("diagnostics_period",), **kw)
         try:
             self._setup(argv)
         except BaseException:
