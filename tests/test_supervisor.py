@@ -93,7 +93,8 @@ def test_engage_only_upright_for_n_consecutive_samples():
     assert out.state is State.ARMED
     out = r.step(pitch=-3 * DEG)
     assert out.state is State.BALANCING and out.motors_enabled and out.outer_loops_enabled
-    assert out.speed_scale == 0.0 and out.stop_request
+    # the loops may follow the intent in balancing (a slow walk, a go-to): so does the limiter
+    assert out.speed_scale == 1.0 and not out.stop_request
 
 
 def test_disarm_from_armed_but_refused_while_balancing():
@@ -102,7 +103,13 @@ def test_disarm_from_armed_but_refused_while_balancing():
     assert r.step(disarm_request=True).state is State.IDLE
     r.to(State.BALANCING)
     out = r.step(disarm_request=True)
-    assert out.state is State.BALANCING and out.motors_enabled and "refused" in out.refused
+    assert out.state is State.BALANCING and out.motors_enabled
+    # the refusal says what does power the robot down (waiting for standstill would not)
+    assert out.refused.startswith("disarm refused in state balancing") and \
+        "hardware stop" in out.refused
+    r.to(State.HOLDING)
+    assert "disarm refused in state holding" in r.step(disarm_request=True).refused
+    assert r.step(arm_request=True).refused == "arm refused in state holding: already engaged"
 
 
 # ------------------------------------------------------------------ fall
@@ -216,7 +223,8 @@ def test_hands_off_controlled_stop_while_balancing_then_walk_again():
     assert out.state is State.WALKING
     out = r.step(hands_on=False)
     assert out.state is State.HOLDING and out.motors_enabled and out.outer_loops_enabled
-    assert out.stop_request and out.speed_scale == 0.0 and out.stop_category is None
+    # the intent itself brings the command to 0 (hands off): the limiter follows it
+    assert not out.stop_request and out.speed_scale == 1.0 and out.stop_category is None
     out = r.steps(2, hands_on=True)
     assert out.state is State.WALKING
 

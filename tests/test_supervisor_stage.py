@@ -50,6 +50,24 @@ def test_push_walks_with_limited_acceleration_and_letting_go_stops_at_the_decel_
     assert trace[-1] == 0.0
 
 
+def test_an_estop_ramps_down_from_the_command_followed_in_balancing_too():
+    """Grips at 2.7 N: above the intent's 2 N (the robot walks slowly) but below the grip
+    detector's 3 N (the supervisor stays in balancing). The loops follow the intent there, so
+    the limiter does too, and an e-stop ramps down from that command at decel_max instead of
+    stepping it to 0 (the hold point jumped 0.14 m in one sample when it tracked 0)."""
+    r = Run()
+    r.step(arm_request=True)
+    for _ in range(3):
+        r.step()
+    vs = [r.step(f=(2.7, 2.7), v=0.15).v_ff for _ in range(20)]
+    assert r.stage.supervisor.state is State.BALANCING
+    assert vs[-1] == pytest.approx(0.15)  # 0.5 m/s^2: 0.15 m/s after 12 samples
+    stop = [r.step(f=(2.7, 2.7), v=0.15, estop=True) for _ in range(8)]
+    assert all(d.out.state is State.PROTECTIVE_STOP for d in stop)
+    assert [d.v_ff for d in stop] == [pytest.approx(max(0.0, 0.15 - (i + 1) * 1.0 * T))
+                                      for i in range(8)]
+
+
 def test_stale_encoders_void_the_walk_command_and_stale_imu_cuts_the_motors():
     r = Run()
     r.step(arm_request=True)

@@ -145,8 +145,13 @@ class SupervisorOutput:
     state: State
     motors_enabled: bool  # the balance loop may drive the motors; False: zero voltage
     outer_loops_enabled: bool  # velocity / position / steering loops may run (need encoders)
-    speed_scale: float  # 0..1, scales the walk command limits (1 only while walking)
-    stop_request: bool  # ramp the walk command to zero at the decel limit, then hold position
+    speed_scale: float  # 0..1, scales the walk command limits (1 while the motors are on
+    #                     outside a protective stop, 0 otherwise)
+    stop_request: bool  # ramp the walk command to zero at the decel limit (a protective stop,
+    #                     or motors off); else the limiter follows the walk command in every
+    #                     motors-on state: the loops follow the intent in balancing and holding
+    #                     too (a slow walk on grips of 2-3 N, a go-to goal), so a stop must ramp
+    #                     down from that command, not from 0
     stop_category: Optional[int]  # STOP_POWER_OFF / STOP_CONTROLLED while stopped for a fault
     standstill: bool  # |speed| below standstill_speed for standstill_samples
     reason: str  # why the machine is in this state
@@ -254,9 +259,14 @@ class SafetySupervisor:
                     refused = "reset refused: encoders still stale"
                 else:
                     self._go(t, State.HOLDING, "reset: fault cleared, holding position")
-            elif u.arm_request or u.disarm_request:
-                refused = (f"request refused in state {s.value}: motors off would drop the "
-                           "robot; stop it and wait for holding/standstill with support")
+            elif u.disarm_request:
+                # no software path turns the motors off under a balancing robot: it would drop
+                # onto the user; powering down is the hardware stop's (docs/safety.md)
+                refused = (f"disarm refused in state {s.value}: motors off would drop the "
+                           "balancing robot; to power down, support the robot and use the "
+                           "motor driver's hardware stop")
+            elif u.arm_request:
+                refused = f"arm refused in state {s.value}: already engaged"
         elif s in (State.FALLEN, State.PROTECTIVE_STOP):  # latched, motors off
             if u.reset_request:
                 if u.estop:
@@ -304,12 +314,13 @@ class SafetySupervisor:
     def _output(self, enc_fresh: bool, refused: str) -> SupervisorOutput:
         s = self.state
         motors = self._motors_on()
+        stopping = s is State.PROTECTIVE_STOP or not motors
         return SupervisorOutput(
             state=s,
             motors_enabled=motors,
             outer_loops_enabled=motors and enc_fresh,
-            speed_scale=1.0 if s is State.WALKING else 0.0,
-            stop_request=s is not State.WALKING,
+            speed_scale=0.0 if stopping else 1.0,
+            stop_request=stopping,
             stop_category=self.stop_category,
             standstill=self._still_count >= self.p.standstill_samples,
             reason=self.reason,
