@@ -280,3 +280,81 @@ def test_an_open_fsr_reads_adc_noise_which_the_driver_floors_to_zero(env):
     assert np.all(forces[~below] < 0.01)
     batch = model.read(np.zeros(2000), np.zeros(2000), n)  # the batch path, same numbers
     assert np.array_equal(np.stack(batch, axis=1), counts)
+
+
+@pytest.mark.parametrize("stop", ["end_of_run", "sigint_mid_run"])
+def test_plant_sim_stamps_every_diagnostics_report_on_sim_time(tmp_path, stop):
+    """plant_sim runs on the wall clock (it owns sim time, use_sim_time false): its last
+    /diagnostics (after on_shutdown, published without a stamp) must still be stamped with sim
+    time, t_k of its current sample, or every recorded bag holds one wall-clock stamp and
+    `twip replay --timing stamp` refuses it ("2 time bases"). A real plant_sim process over
+    real DDS; this test answers each sample's device readings with a motor command."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from twip_msgs_py import contract
+    from twip_msgs_py import convert as cv
+    from twip_msgs_py.qos import qos_profile
+
+    n_run = 8 if stop == "end_of_run" else 400  # samples of 25 ms
+    pf = tmp_path / "plant_sim.yaml"
+    pf.write_text("plant_sim:\n  ros__parameters:\n    wait_for: ''\n    scenario: balance\n"
+                  f"    duration_s: {n_run * DT}\n")
+    proc = subprocess.Popen([sys.executable, "-m", "twip_sim.nodes.plant_sim", "--ros-args",
+                             "--params-file", str(pf)], env=dict(os.environ),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    stamps, samples = [], []
+    try:
+        node = rclpy.create_node("plant_sim_stamp_probe", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        tc = contract.topic("device_motor_cmd")
+        cmd = node.create_publisher(tc.msg_class(), tc.name, qos_profile(tc))
+
+        def on_imu(m):
+            k_stamp = cv.stamp_to_ns(m.header.stamp)
+            samples.append(k_stamp)
+            cmd.publish(cv.motor_cmd_to_msg(k_stamp, 0.0, 0.0))
+        for key in ("device_imu", "device_encoders", "device_handrail"):
+            t = contract.topic(key)
+            node.create_subscription(t.msg_class(), t.name,
+                                     on_imu if key == "device_imu" else (lambda m: None),
+                                     qos_profile(t))
+        td = contract.topic("diagnostics")
+
+        def on_diag(m):
+            if any(st.name == "plant_sim" for st in m.status):
+                stamps.append(cv.stamp_to_ns(m.header.stamp))
+        node.create_subscription(td.msg_class(), td.name, on_diag, qos_profile(td))
+        deadline = time.monotonic() + 60.0
+        while proc.poll() is None:
+            assert time.monotonic() < deadline, "plant_sim did not finish"
+            ex.spin_once(timeout_sec=0.02)
+            if stop == "sigint_mid_run" and len(samples) >= 20:
+                os.killpg(proc.pid, signal.SIGINT)
+                stop = "sent"
+        for _ in range(20):  # the last report may still be in flight
+            ex.spin_once(timeout_sec=0.02)
+        out = proc.stdout.read()
+        assert proc.returncode == 0, out
+    finally:
+        rclpy.shutdown(context=ctx)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    period = cv.period_to_ns(DT)
+    assert samples and stamps, out
+    assert 0 < max(stamps) <= max(samples) + period, (stamps, samples)  # no wall-clock stamp
+    # the final report: the sample plant_sim stood at (t_n after a complete run)
+    assert stamps[-1] >= samples[-1], (stamps, samples)
+    if stop == "end_of_run":
+        assert stamps[-1] == len(set(samples)) * period, (stamps, samples)

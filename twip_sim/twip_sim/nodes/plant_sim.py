@@ -459,6 +459,15 @@ class PlantSim(ShellNode):
     def diagnostics_values(self):
         return {"sample": self.k, "samples": self.n, "mode": self.p["mode"]}
 
+    def diagnostics_stamp(self) -> int:
+        """The stamp of a /diagnostics report published without one (the final report after
+        on_shutdown, a report on a clock jump): the sim time of the current sample, t_k (0
+        before sample 0; t_n after the last). Why not the node clock: plant_sim owns sim time
+        and runs on the wall clock (use_sim_time false), so that report was the one wall-clock
+        stamp in a bag of sim-time stamps and `twip replay --timing stamp` refused every
+        recorded run ("2 time bases")."""
+        return cv.sample_stamp_ns(self.k, self.period_ns)
+
 
 _STATE_KEYS = ("psi_ref", "v_ref", "p_ref", "w")  # from /cascade/state
 _REC_KEYS = ("t", "v_left", "v_right", "psi", "dpsi", "v", "p", "phi", "x", "y", "f_l_true",
