@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import pathlib
-import shutil
 import sys
 import tempfile
 
@@ -49,31 +48,91 @@ def add_parser(sub):
     p.set_defaults(func=run)
 
 
-def _is_run_folder(d: pathlib.Path) -> bool:
-    return (d / "run.json").exists() or (d / "bag").exists() or (d / "params_run.yaml").exists()
+# What a twip run folder holds (launcher.run_graph, plant_sim's record, the recorder, the plots
+# and, with --backend emulated, the device links): a folder holding anything else is not replaced
+RUN_FILES = {"params_run.yaml", "run.json", "run.npz",
+             "run.rows.tmp", "run.tmp.npz"}  # the last two: a record cut short
+RUN_MARKERS = ("params_run.yaml", "run.json")  # launcher.run_graph writes params_run.yaml first
+RUN_SUBFOLDERS = {  # folder -> (what its entries may be, test of an entry)
+    "bag": ("bag files", lambda e: e.is_file() and not e.is_symlink() and (
+        e.suffix == ".mcap" or e.name in ("metadata.yaml", "metadata.yaml.tmp")
+        or e.name.endswith(".mcap.reindex"))),
+    "logs": ("node logs", lambda e: e.is_file() and not e.is_symlink() and e.suffix == ".log"),
+    "plots": ("images", lambda e: e.is_file() and not e.is_symlink() and
+              e.suffix.lower() in (".png", ".pdf", ".svg")),
+    "devices": ("device links", lambda e: e.is_symlink()),
+}
+
+
+def run_contents(d: pathlib.Path):
+    """(files a previous twip run wrote in ``d``, the entries that are not a run's).
+
+    ``d`` is a previous run when it holds a run marker (params_run.yaml or run.json) and the
+    second list is empty: only then may `twip launch --record d` replace it. The first list is
+    what replacing deletes (files first, then the subfolders, emptied)."""
+    ours, foreign = [], []
+    entries = sorted(d.iterdir())
+    for e in entries:
+        if e.name in RUN_FILES and e.is_file() and not e.is_symlink():
+            ours.append(e)
+        elif e.name in RUN_SUBFOLDERS and e.is_dir() and not e.is_symlink():
+            _, ok = RUN_SUBFOLDERS[e.name]
+            for f in sorted(e.iterdir()):
+                (ours if ok(f) else foreign).append(f)
+            ours.append(e)
+        else:
+            foreign.append(e)
+    if not any(d.joinpath(m).is_file() for m in RUN_MARKERS):
+        foreign.insert(0, None)  # no marker: not a run
+    return ours, foreign
+
+
+def _not_a_run(d: pathlib.Path, foreign: list) -> str:
+    names = [str(f.relative_to(d)) + ("/" if f.is_dir() and not f.is_symlink() else "")
+             for f in foreign if f is not None]
+    shown = ", ".join(names[:6]) + (f" and {len(names) - 6} more" if len(names) > 6 else "")
+    if None in foreign:
+        why = "no params_run.yaml or run.json" + (f"; it holds {shown}" if shown else "")
+    else:
+        why = f"it holds {shown}, which a twip run does not write"
+    return f"{d}: exists and is not a twip run folder ({why}); nothing was deleted: " \
+           "choose another folder"
 
 
 def run_folder(text: str):
     """--record DIR: a writable folder that is missing, empty or a previous twip run (which is
-    replaced); refused at parse time otherwise, so nobody's files are deleted."""
+    replaced: run_contents); refused at parse time otherwise, so nobody's files are deleted."""
     import argparse
     d = T.output_dir(text)
     p = pathlib.Path(d)
     if p.exists() and not p.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: exists and is not a folder")
-    if p.is_dir() and any(p.iterdir()) and not _is_run_folder(p):
-        raise argparse.ArgumentTypeError(f"{text}: exists and is not a twip run folder "
-                                         "(no run.json, bag/ or params_run.yaml); choose another")
+    if p.is_dir() and any(p.iterdir()):
+        _, foreign = run_contents(p)
+        if foreign:
+            raise argparse.ArgumentTypeError(_not_a_run(p, foreign))
     return d
 
 
 def _prepare(run_dir: pathlib.Path) -> None:
-    """An existing folder is reused only if it holds a previous twip run (then replaced)."""
+    """An existing folder is reused only if it holds a previous twip run: its files are deleted
+    one by one (said on stderr), so a file that appeared since the check is kept, and refused."""
     if run_dir.exists() and any(run_dir.iterdir()):
-        if not _is_run_folder(run_dir):  # checked by run_folder; it may have changed since
-            raise T.UsageError(f"--record {run_dir}: exists and is not a twip run folder; "
-                               "choose another")
-        shutil.rmtree(run_dir)
+        ours, foreign = run_contents(run_dir)  # checked by run_folder; it may have changed
+        if foreign:
+            raise T.UsageError(f"--record {_not_a_run(run_dir, foreign)}")
+        print(f"twip launch: --record {run_dir}: replacing the previous twip run there "
+              f"({len([f for f in ours if not f.is_dir()])} files)", file=sys.stderr)
+        for f in ours:
+            if f.is_dir():
+                try:
+                    f.rmdir()
+                except OSError:
+                    raise T.UsageError(f"--record {run_dir}: {f} is not empty after deleting "
+                                       "the run's files (something wrote there meanwhile); "
+                                       "left it as it is") from None
+            else:
+                f.unlink()
     run_dir.mkdir(parents=True, exist_ok=True)
 
 
