@@ -20,6 +20,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    from twip_bringup.bag import metadata as md
     from twip_bringup.bag import reader, reindex
     if args.bag_command == "reindex":
         rc = 0
@@ -45,4 +46,11 @@ def run(args) -> int:
         print(f"attachment {name} ({a.media_type}, {len(a.data)} bytes)")
     for name in sorted(r.metadata):
         print(f"metadata   {name}: {sorted(r.metadata[name])}")
+    try:
+        loss = r.recorder_loss()
+    except ValueError as e:
+        print(f"twip bag info: {e}", file=sys.stderr)
+        return 1
+    print(md.loss_line(loss) if loss else "recorder: no loss counts in the bag (not recorded "
+          "by the twip recorder)")
     return 0

@@ -176,6 +176,16 @@ def summary_lines(metrics: dict, info: dict, delay: dict | None = None) -> list:
     return lines
 
 
+def _bag_loss(bag: pathlib.Path) -> str:
+    """The recorder's "lost N of M messages" line of a run's bag ('' without counts)."""
+    from twip_bringup.bag import metadata as md
+    try:
+        loss = md.recorder_loss(md.custom_data(bag))
+    except ValueError as e:  # the summary goes on; say why the counts are missing
+        return f"recorder: loss counts not readable ({e})"
+    return md.loss_line(loss) if loss else ""
+
+
 def record_run_arrays(rec: dict, label: str) -> dict:
     """The record in the shape of twip analyze's run arrays (for its paper-style plot)."""
     t = rec["t"]
@@ -238,6 +248,9 @@ def run(args) -> int:
             print()
             bag = run_dir / "bag"
             print(f"bag:    {bag}" if bag.exists() else "bag:    (none written)")
+            loss = _bag_loss(bag)
+            if loss:
+                print(f"        {loss}")
             print(f"record: {record.with_suffix('.npz')}")
             print(f"logs:   {run_dir / 'logs'}")
             try:

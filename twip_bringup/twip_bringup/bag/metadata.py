@@ -126,3 +126,42 @@ def read(bag_dir: pathlib.Path) -> dict:
         return data["rosbag2_bagfile_information"]
     except (yaml.YAMLError, KeyError, TypeError) as e:
         raise ValueError(f"{f}: not a rosbag2 metadata file ({e})") from None
+
+
+# the recorder's loss counts in custom_data (twip_bringup.nodes.recorder._update_custom_data)
+LOSS_KEYS = ("twip.recorder.received", "twip.recorder.lost", "twip.recorder.lost_by_topic")
+
+
+def recorder_loss(custom: Optional[dict]) -> Optional[dict]:
+    """{received, lost, sent, lost_by_topic} from a bag's custom_data, None when the recorder
+    did not write them (another recorder, or an older bag); ``sent`` = received + lost."""
+    import json
+    custom = custom or {}
+    if LOSS_KEYS[0] not in custom or LOSS_KEYS[1] not in custom:
+        return None
+    try:
+        received, lost = int(custom[LOSS_KEYS[0]]), int(custom[LOSS_KEYS[1]])
+        by_topic = json.loads(custom.get(LOSS_KEYS[2]) or "{}")
+        by_topic = {str(k): int(v) for k, v in dict(by_topic).items()}
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"custom_data {LOSS_KEYS[1]!r}: unreadable loss counts ({e})") from None
+    return {"received": received, "lost": lost, "sent": received + lost,
+            "lost_by_topic": dict(sorted(by_topic.items(), key=lambda it: (-it[1], it[0])))}
+
+
+def loss_line(loss: dict) -> str:
+    """``recorder: lost N of M messages (per topic: /a n, /b m)``: M is what the publishers sent
+    while the recorder listened (received + lost)."""
+    line = f"recorder: lost {loss['lost']} of {loss['sent']} messages"
+    if loss["lost_by_topic"]:
+        line += " (per topic: " + ", ".join(f"{t} {n}" for t, n in loss["lost_by_topic"].items()) \
+            + ")"
+    return line
+
+
+def custom_data(bag_dir: pathlib.Path) -> dict:
+    """custom_data of a bag folder's metadata.yaml ({} without one)."""
+    try:
+        return dict(read(bag_dir).get("custom_data") or {})
+    except FileNotFoundError:
+        return {}

@@ -83,6 +83,33 @@ class BagReader:
             self.metadata = {m.name: dict(m.metadata) for m in r.iter_metadata()}
 
     @property
+    def custom_data(self) -> dict:
+        """The bag's rosbag2 custom_data: from the MCAP's ``rosbag2`` metadata record, else from
+        the folder's metadata.yaml ({} when neither has any)."""
+        import yaml
+
+        from twip_bringup.bag import metadata as md
+        text = self.metadata.get("rosbag2", {}).get("serialized_metadata")
+        if text:
+            try:
+                custom = (yaml.safe_load(text) or {}).get("custom_data")
+            except (yaml.YAMLError, AttributeError):
+                custom = None
+            if custom:
+                return dict(custom)
+        if self.bag.is_dir():
+            try:
+                return md.custom_data(self.bag)
+            except ValueError:
+                return {}
+        return {}
+
+    def recorder_loss(self):
+        """The recorder's loss counts (bag.metadata.recorder_loss), None without them."""
+        from twip_bringup.bag import metadata as md
+        return md.recorder_loss(self.custom_data)
+
+    @property
     def topics(self) -> dict[str, str]:
         """topic name -> message type, for every channel of the bag."""
         return {c.topic: self.schemas[c.schema_id].name if c.schema_id in self.schemas else ""
