@@ -30,6 +30,7 @@ BAD_VALUES = [
     (["launch", "--seed", "-1"], "--seed", "-1"),
     (["launch", "--duration", "-5"], "--duration", "-5"),
     (["launch", "--duration", "nan"], "--duration", "nan"),
+    (["launch", "--duration", "0.01"], "--duration", "0.01"),
     (["bench", "--realtime-s", "nan"], "--realtime-s", "nan"),
     (["bench", "--realtime-s", "0"], "--realtime-s", "0"),
     (["bench", "--soak", "--soak-minutes", "-1"], "--soak-minutes", "-1"),
@@ -61,6 +62,24 @@ def test_out_of_range_values_are_refused_naming_option_and_value(argv, option, v
     assert rc == 2, err
     assert option in err and value in err, err
     assert "Traceback" not in err
+
+
+def test_launch_refuses_a_duration_too_short_for_metrics_naming_the_minimum(capsys):
+    """Below one control period plant_sim runs 1 sample and the summary has no metrics: refused
+    at parse time, before any node starts, naming the minimum (0 still means the scenario's)."""
+    from twip_bringup import cli_types as T
+    from twip_msgs_py.node_tools import design_rate_hz
+    lo = 1.0 / design_rate_hz()
+    for text in ("0.01", f"{lo * 0.9:g}"):
+        rc, err = _run(["launch", "--scenario", "balance", "--duration", text], capsys)
+        assert rc == 2, err
+        assert f"--duration: {text} is too short" in err and f">= {lo:g} s" in err, err
+        assert "2 samples" in err, err
+    assert T.run_duration(f"{lo:g}") == lo and T.run_duration("0") == 0.0
+    import dataclasses  # the minimum gives plant_sim the 2 samples
+    from twip_sim import scenarios
+    sc = dataclasses.replace(scenarios.get("balance"), duration_s=lo)
+    assert sc.n_samples(lo) == T.MIN_RUN_SAMPLES
 
 
 def test_sweep_refuses_repeated_seeds_and_balance_points(capsys):

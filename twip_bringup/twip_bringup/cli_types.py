@@ -88,6 +88,40 @@ nonneg_float = float_in(0.0)
 finite_float = float_in()
 
 
+DURATION_MAX_S = 1e7  # plant_sim's duration_s parameter range (twip_sim.nodes.plant_sim SPECS)
+MIN_RUN_SAMPLES = 2  # the fewest samples the run metrics take (twip launch's summary)
+
+
+def min_run_duration_s() -> float:
+    """The shortest run length plant_sim turns into MIN_RUN_SAMPLES samples: one control period
+    (n = round(duration / dt) + 1, twip_sim.scenarios.Scenario.n_samples; dt from
+    config/design.yaml design.rate_hz)."""
+    from twip_msgs_py.node_tools import design_rate_hz
+    return (MIN_RUN_SAMPLES - 1) / design_rate_hz()
+
+
+def run_duration(text: str) -> float:
+    """A graph run's length in simulated s: 0 (the scenario's; interactive: until stopped) or
+    at least min_run_duration_s(), so the run ends with samples enough for its metrics."""
+    v = float_in(0.0, DURATION_MAX_S)(text)
+    if v == 0.0:
+        return v
+    try:
+        lo = min_run_duration_s()
+    except (OSError, ValueError) as e:  # a broken config/design.yaml: say so, exit 2
+        raise argparse.ArgumentTypeError(f"{text}: cannot check the minimum run length: {e}") \
+            from None
+    if v < lo - 1e-12:
+        raise argparse.ArgumentTypeError(
+            f"{text} is too short: a run needs at least {MIN_RUN_SAMPLES} samples, i.e. "
+            f">= {lo:g} s (one control period at design.rate_hz {1.0 / lo:g} Hz), or 0 for "
+            "the scenario's length")
+    return v
+
+
+run_duration.__name__ = "duration"
+
+
 def balance_point_deg(text: str) -> float:
     """A balance point (deg) inside twip_sim's fall angle: beyond it the robot lies on the floor
     (twip_sim.sweep counts such a run as fallen), so no controller result means anything."""

@@ -21,7 +21,7 @@ from twip_bringup import cli_types as T
 from twip_bringup import launcher as L
 
 TAIL_SHOWN = 4  # last output lines of a node that died, shown with the error
-DURATION_MAX_S = 1e7  # plant_sim's duration_s parameter range (twip_sim.nodes.plant_sim SPECS)
+DURATION_MAX_S = T.DURATION_MAX_S
 
 
 def add_parser(sub):
@@ -37,9 +37,10 @@ def add_parser(sub):
                         "DIR/run.npz, node logs to DIR/logs, plots to DIR/plots")
     p.add_argument("--seed", type=T.seed, default=0,
                    help=f"sensor-noise seed, 0..{T.SEED_MAX} (default 0)")
-    p.add_argument("--duration", type=T.float_in(0.0, DURATION_MAX_S), default=0.0, metavar="S",
-                   help="run length in simulated s, >= 0 (default 0: the scenario's; "
-                        "interactive: until Ctrl-C)")
+    p.add_argument("--duration", type=T.run_duration, default=0.0, metavar="S",
+                   help="run length in simulated s: 0 (default: the scenario's; interactive: "
+                        "until Ctrl-C) or at least one control period (2 samples, 0.025 s at "
+                        "40 Hz)")
     p.add_argument("--backend", choices=L.BACKENDS, default="sim",
                    help="sim (default): plant_sim publishes the device topics; emulated: the "
                         "plant behind emulated BNO055 and MCU devices on pseudo-terminals, read "
