@@ -82,6 +82,26 @@ def test_launch_refuses_a_duration_too_short_for_metrics_naming_the_minimum(caps
     assert sc.n_samples(lo) == T.MIN_RUN_SAMPLES
 
 
+@pytest.mark.parametrize("argv,needs", [
+    (["--soak-minutes", "1"], "--soak-minutes 1 needs --soak"),
+    (["--soak", "--soak-minutes", "1", "--realtime-s", "5"],
+     "--realtime-s 5 needs the graph part (--soak alone runs only the soak: add --only graph)"),
+    (["--only", "floor", "--realtime-s", "5"],
+     "--realtime-s 5 needs the graph part (--only floor leaves it out: add --only graph)"),
+])
+def test_bench_refuses_an_option_that_would_be_ignored_naming_what_it_needs(argv, needs,
+                                                                          capsys):
+    """Refused before any part runs (the reviewer's `--soak-minutes 1` ran the whole bench and
+    no soak): exit 2, nothing measured, nothing on stdout."""
+    try:
+        rc = main(["bench"] + argv)
+    except SystemExit as e:
+        rc = e.code
+    out, err = capsys.readouterr()
+    assert rc == 2 and needs in err, err
+    assert out == "" and "[bench]" not in err, (out, err)
+
+
 def test_sweep_refuses_repeated_seeds_and_balance_points(capsys):
     rc, err = _run(["sweep", "--seeds", "1", "1", "--limit", "1", "--hist", ""], capsys)
     assert rc == 2 and "--seeds 1 1" in err and "repeated" in err

@@ -48,15 +48,17 @@ def add_parser(sub):
                         "middleware floor, the graph's processes and topics with no work in "
                         "them (twip_bringup.middleware_floor)")
     p.add_argument("--realtime-s", type=T.float_in(0.0, REALTIME_MAX_S, lo_open=True),
-                   default=30.0, metavar="S",
+                   default=None, metavar="S",
                    help="length of the realtime graph run for latency and missed deadlines "
-                        "(default 30; the issue's figure is a 10-minute run: 600)")
+                        "(default 30; the issue's figure is a 10-minute run: 600); needs the "
+                        "graph part")
     p.add_argument("--soak", action="store_true",
                    help="run the realtime walk-assist soak with random handrail forces "
                         "(alone, unless --only names parts to run with it)")
     p.add_argument("--soak-minutes", type=T.float_in(0.0, REALTIME_MAX_S / 60.0, lo_open=True),
-                   default=30.0, metavar="M",
-                   help="soak length in minutes, > 0 (default 30, the issue's figure)")
+                   default=None, metavar="M",
+                   help="soak length in minutes, > 0 (default 30, the issue's figure); needs "
+                        "--soak")
     p.set_defaults(func=run)
 
 
@@ -100,8 +102,31 @@ def _soak(minutes: float) -> dict:
     return {"soak": {k: v for k, v in res.items() if k != "rss_series"}}
 
 
-def run(args) -> int:
+REALTIME_S_DEFAULT = 30.0
+SOAK_MINUTES_DEFAULT = 30.0
+
+
+def check_options(args) -> list:
+    """The parts to run; an option that no chosen part would use is refused (UsageError naming
+    it and what it needs) rather than ignored."""
+    from twip_bringup.cli_types import UsageError
     parts = args.only or (PARTS if not args.soak else [])
+    if args.soak_minutes is not None and not args.soak:
+        raise UsageError(f"--soak-minutes {args.soak_minutes:g} needs --soak (without it no "
+                         "soak runs)")
+    if args.realtime_s is not None and "graph" not in parts:
+        why = ("--soak alone runs only the soak: add --only graph" if args.soak and not args.only
+               else f"--only {' --only '.join(parts)} leaves it out: add --only graph")
+        raise UsageError(f"--realtime-s {args.realtime_s:g} needs the graph part ({why})")
+    if args.realtime_s is None:
+        args.realtime_s = REALTIME_S_DEFAULT
+    if args.soak_minutes is None:
+        args.soak_minutes = SOAK_MINUTES_DEFAULT
+    return parts
+
+
+def run(args) -> int:
+    parts = check_options(args)
     figures: dict = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                                  "load_avg_1min": os.getloadavg()[0]}}
     t0 = time.perf_counter()
