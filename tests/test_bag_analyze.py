@@ -229,3 +229,21 @@ def test_window_selects_the_stamped_samples_and_bad_windows_are_refused(run):
     bad = subprocess.run([PY, "-m", "twip_bringup.cli", "analyze", str(bag), "--window", "3",
                           "1"], capture_output=True, text=True, timeout=30)
     assert bad.returncode == 2 and "--window 3.0 1.0" in bad.stderr
+
+
+def test_a_window_with_too_few_samples_says_so_naming_the_window(run):
+    """`--window 0 0` holds one sample: the error names the window, what it holds and the
+    minimum (not a bare "fewer than 2 samples of ground_truth")."""
+    _, bag, _, a = run
+    t0 = a["t"][_recorded(bag)[0]]
+    out = subprocess.run([PY, "-m", "twip_bringup.cli", "analyze", str(bag), "--window",
+                          f"{t0:.6f}", f"{t0:.6f}"], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 1, out.stderr
+    assert f"--window {t0:g} {t0:g} holds too few samples for --source truth: 1 sample(s) of " \
+        "/sim/ground_truth; the metrics need at least 2" in out.stderr, out.stderr
+    out = subprocess.run([PY, "-m", "twip_bringup.cli", "analyze", str(bag), "--source",
+                          "measured", "--window", "0", "0"], capture_output=True, text=True,
+                         timeout=30)
+    assert out.returncode == 1 and "--window 0 0 holds too few samples for --source measured" \
+        in out.stderr and "of /imu/data and" in out.stderr and "at least 2 of each" in \
+        out.stderr, out.stderr

@@ -133,11 +133,14 @@ FIGURE_KEYS = ("balance_voltage", "steering_voltage", "cascade_state", "intent")
 
 
 def run_arrays(series: dict, source: str, label: str, run_info: str = "",
-               balance_point=(None, "metrics default (tail mean)")) -> dict:
+               balance_point=(None, "metrics default (tail mean)"), window=None,
+               span=None) -> dict:
     """Arrays of one run (t s from the first sample, psi rad, P m, ...) from decoded messages.
 
     ``series``: contract key (TOPIC_KEYS) -> list of messages. No I/O: the bag reader and the
     live subscriber both feed this, so both give the same numbers for the same messages.
+    ``window`` (first_s, last_s): the --window that selected ``series`` (named when it holds
+    too few samples), ``span`` (first, last) the stamps before it.
     """
     if source == "auto":
         source = "truth" if series.get("ground_truth") else "measured"
@@ -150,6 +153,14 @@ def run_arrays(series: dict, source: str, label: str, run_info: str = "",
     pos = sorted((_stamp(m), m.pose.pose.position.x, m.pose.pose.position.y,
                   pitch_yaw(m.pose.pose.orientation)[1], m.twist.twist.linear.x)
                  for m in series.get(pos_src, []))
+    if (len(att) < 2 or len(pos) < 2) and window is not None:
+        from twip_msgs_py import contract
+        held = f"{len(att)} sample(s) of {contract.topic(att_src).name}" + (
+            f" and {len(pos)} of {contract.topic(pos_src).name}" if pos_src != att_src else "")
+        raise ValueError(
+            f"--window {window[0]:g} {window[1]:g} holds too few samples for --source {source}:"
+            f" {held}; the metrics need at least 2" + (" of each" if pos_src != att_src else "")
+            + (f" (the bag's stamps span {span[0]:g} .. {span[1]:g} s)" if span else ""))
     if len(att) < 2 or len(pos) < 2:
         raise ValueError(f"{label}: fewer than 2 samples of {att_src} / {pos_src} for --source "
                          f"{source} (topics with messages: "
@@ -282,14 +293,17 @@ def load_run(bag, source: str = "auto", psi_target_deg=None, window=None) -> dic
         run_info += f" params={params}"
     if source == "auto":  # from the whole bag: a --window must not change the topics used
         source = "truth" if series.get("ground_truth") else "measured"
+    span = None
     if window is not None:
         stamps = [_stamp(m) for ms in series.values() for m in ms]
+        span = (min(stamps), max(stamps)) if stamps else None
         inside = in_window(series, window)
         if stamps and not any(inside.values()):
             raise ValueError(f"--window {window[0]:g} {window[1]:g}: no message stamped inside "
                              f"(the bag's stamps span {min(stamps):g} .. {max(stamps):g} s)")
         series = inside
-    run = run_arrays(series, source, str(bag), run_info, _balance_point(r, psi_target_deg))
+    run = run_arrays(series, source, str(bag), run_info, _balance_point(r, psi_target_deg),
+                     window=window, span=span)
     run["intent_params"] = _node_params(r, "handrail_intent")[0].get("intent") or {}
     run["rejected"], run["rejections"] = dict(sorted(rej.counts.items())), rej
     return run
@@ -596,7 +610,8 @@ def run(args) -> int:
                     (None, "metrics default (tail mean)")
                 rej = Rejections()
                 data = run_arrays(in_window(screen(collect_live(args.samples), rej),
-                                            args.window), args.source, "live", balance_point=bp)
+                                            args.window), args.source, "live", balance_point=bp,
+                                  window=args.window)
                 data["rejected"], data["rejections"] = dict(sorted(rej.counts.items())), rej
             else:
                 data = load_run(bag, args.source, args.psi_target, args.window)
