@@ -141,7 +141,8 @@ def add_parser(sub):
     p = sub.add_parser("replay", help="republish recorded topics with their original timing")
     p.add_argument("bag", type=T.bag_path, help="bag folder, .mcap file or twip run folder")
     p.add_argument("--topics", nargs="+", metavar="TOPIC",
-                   help="contract keys (hands_left) or topic names; default: every topic")
+                   help="contract keys (hands_left; `twip topics` lists them) or topic names "
+                        "(/sim/hands/left); default: every topic")
     p.add_argument("--rate", type=T.positive_float, default=1.0,
                    help="speed factor, > 0 (default 1)")
     p.add_argument("--timing", choices=["receive", "stamp"], default="receive",
@@ -156,16 +157,44 @@ def add_parser(sub):
 
 
 def _resolve(bag_topics: dict, wanted) -> list:
+    """Topic names of ``wanted``: contract keys (hands_left), topic names (/sim/hands/left) or
+    topic names without the leading slash (goal_pose); ValueError lists what the bag has, with
+    the keys."""
     from twip_msgs_py import contract
     if not wanted:
         return sorted(bag_topics)
     out = []
     for w in wanted:
-        name = contract.TOPICS[w].name if w in contract.TOPICS else w
+        if w in contract.TOPICS:
+            name = contract.TOPICS[w].name
+        elif w in bag_topics or "/" + w not in bag_topics:
+            name = w
+        else:
+            name = "/" + w
         if name not in bag_topics:
-            raise ValueError(f"--topics: {w!r} is not in the bag (it has {sorted(bag_topics)})")
-        out.append(name)
+            key = {t.name: k for k, t in contract.TOPICS.items()}
+            have = ", ".join(f"{n} ({key[n]})" if n in key else n for n in sorted(bag_topics))
+            raise ValueError(f"--topics: {w!r} is not in the bag; give a contract key or a "
+                             f"topic name of it: {have or 'no topics'}")
+        if name not in out:
+            out.append(name)
     return out
+
+
+def _nothing_to_replay(names, pairs, counts, wanted) -> list:
+    """Warnings for the selected topics without a message; the first says that the selection
+    holds none at all (then replay exits 1), else one per empty topic named by --topics."""
+    got = collections.Counter(bm.topic for bm, _ in pairs)
+    empty = [n for n in names if not got[n]]
+    if not pairs:
+        which = f"--topics {' '.join(wanted)} ({', '.join(names)})" if wanted else \
+            "the bag"
+        why = [f"{n}: {counts.get(n, 0)} recorded" for n in names][:8]
+        return [f"{which}: no message to replay ({'; '.join(why) or 'no topics'}); "
+                "nothing was published"]
+    if wanted:
+        return [f"{n}: no message in the bag, nothing will be published there" for n in empty]
+    return []
 
 
 def _qos(name: str, channel):
@@ -253,6 +282,11 @@ def run(args) -> int:
     except (ValueError, KeyError) as e:  # a topic not in the bag, --timing stamp without stamps
         print(f"twip replay: {e}", file=sys.stderr)
         return 2
+    warnings = _nothing_to_replay(names, pairs, r.counts, args.topics)
+    for w in warnings:
+        print(f"twip replay: {'error' if not pairs else 'warning'}: {w}", file=sys.stderr)
+    if not pairs:  # the selection holds no message: say so, not "0 messages" and success
+        return 1
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions

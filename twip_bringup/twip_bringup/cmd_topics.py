@@ -12,6 +12,8 @@ def run(args) -> int:
     if args.markdown:
         print(contract.markdown_table(), end="")
     else:
-        for t in contract.TOPICS.values():
-            print(f"{t.name:28s} {t.msg_type:36s} {t.qos:12s} {t.frame_id or '-'}")
+        # the key first: what `twip replay --topics` (and the contract's code) names a topic by
+        print(f"{'key':18s} {'topic':28s} {'type':36s} {'QoS':12s} frame")
+        for key, t in contract.TOPICS.items():
+            print(f"{key:18s} {t.name:28s} {t.msg_type:36s} {t.qos:12s} {t.frame_id or '-'}")
     return 0
