@@ -513,3 +513,76 @@ def test_the_stop_ramp_moves_the_hold_point_ahead_unless_the_speed_is_pitch_carr
     assert end > at_zero + 0.1 and end > p  # still ahead of a robot that has not stopped
     at_zero, end, p = _stop_ramp_p_ref(wheels=False)
     assert end == at_zero
+
+
+def test_motors_at_zero_volts_hold_the_loops_and_the_odometry_runs_on():
+    """safety.applied_voltage: a 0 V command on both motors (the mixer gating) holds the loops
+    at their start state (CascadeCore.reset_loops), so nothing winds up; the odometry is kept."""
+    from twip_control.safety.applied_voltage import AppliedVoltage
+    a = AppliedVoltage()
+    assert not a.gated  # nothing seen yet: the loops run (offline, or before the mixer)
+    a.observe(50, 0.0, 0.0)
+    assert a.gated
+    a.observe(25, 1.0, 1.0)  # older than the newest: ignored
+    assert a.gated
+    a.observe(75, 0.0, -0.3)
+    assert not a.gated
+
+    def run(hold: bool, n=120):
+        cas = CC.build_cascade(CC.load_control_config())
+        r, dt = 0.1524, cas.dt
+        for k in range(n):  # held still at 2 deg, the wheels rolled forward 1 m over 3 s
+            ang = (k / n) / r
+            od = cas.odometry(math.radians(2.0), 0.0, 0.0, 0.0, ang, ang, 0.0, 0.0)
+            if hold:
+                cas.reset_loops()
+            out = cas.step(0.0, 0.0)
+        return cas, od, out
+    wound, _, out_w = run(hold=False)
+    held, od, out_h = run(hold=True)
+    assert abs(out_w.v_psi) == pytest.approx(5.0)  # wound up to the voltage limit
+    assert out_w.p_ref == 0.0  # the hold point stayed where the first sample put it
+    assert abs(out_h.v_psi) < 2.0 and held.velocity.integ == 0.0
+    assert out_h.p_ref == od.s and od.s == pytest.approx(1.0, rel=0.01)  # here, not 1 m back
+    assert wound.odom.state.s == held.odom.state.s  # the odometry ran on in both
+
+
+def test_the_intent_follows_the_command_the_loops_follow():
+    """IntentCore.follow: after a protective stop (the loops followed the supervisor's ramp)
+    or 0 V on the motors, the walk command rises from there at the walk limits, not at once
+    to the hands' speed."""
+    it = CC.build_intent(CC.load_control_config())
+    for _ in range(120):
+        c = it.step(7.5, 7.5)
+    assert c.v_ff == pytest.approx(0.4)
+    for _ in range(40):  # the stop ramp, hands still pushing
+        it.step(7.5, 7.5)
+        it.follow(0.0, 0.0)
+    c = it.step(7.5, 7.5)
+    up = CC.load_control_config()["handrail_intent"]["intent"]["walk_accel_mps2"] * 0.025
+    assert c.v_ff == pytest.approx(up)  # one slew step from the ramp's end, not 0.4
+    with pytest.raises(ParamError, match="follow v_ff=nan"):
+        it.follow(math.nan, 0.0)
+
+
+def test_a_walk_after_an_unrestored_stop_keeps_the_rest_balance_point():
+    """A walk ended by the stop ramp keeps its learnt lean (the walker may still push); the
+    walk that begins after the reset must not store that lean as the rest balance point, or the
+    next let-go restores the push lean and rolls back towards the walker."""
+    for batch in (None, 2):
+        v = VelocityLoop(0.16, 0.1, 0.025, math.radians(3.0), 0.15, batch=batch,
+                         restore_balance_point_after_walk=True)
+        arr = (lambda x: np.array([x, x])) if batch else (lambda x: x)
+        v.integ = arr(0.017)  # at rest
+        v.walk_edge(arr(False))
+        v.walk_edge(arr(True))
+        v.integ = arr(-0.02)  # learnt against the push
+        v.walk_edge(arr(False), restore=False)  # the stop ramp ended the walk
+        v.walk_edge(arr(True))  # reset, hands still on: a walk begins
+        v.integ = arr(-0.025)
+        v.walk_edge(arr(False))  # let go
+        assert np.all(v.integ == 0.017), v.integ
+        v.walk_edge(arr(True))  # the next walk stores the rest value again
+        v.integ = arr(0.03)
+        v.walk_edge(arr(False))
+        assert np.all(v.integ == 0.017)

@@ -94,6 +94,15 @@ class CascadeCore:
         self._od = None
         self._wheels = True  # this sample's odometry came from the wheel angles
 
+    def reset_loops(self) -> None:
+        """The control loops to their start state, the odometry kept (call between phase 1
+        and phase 2 of a sample): the next ``step`` takes the robot's position as the hold
+        point, the velocity integrator starts from ``initial_psi_ref_deg`` and the balance
+        controller from rest. Used while the motors get 0 V (safety.applied_voltage), so the
+        loops do not wind up on an output that is not applied; /odom stays continuous."""
+        for c in (self.balance, self.velocity, self.position):
+            c.reset()
+
     def odometry(self, psi, dpsi, phi, dphi, enc_l, enc_r, denc_l, denc_r) -> OdomState:
         """Phase 1 of sample k: IMU (psi, dpsi, phi, dphi) + wheels -> odometry (for /odom)."""
         self._od = self.odom.step(psi, dpsi, phi, dphi, enc_l, enc_r, denc_l, denc_r)

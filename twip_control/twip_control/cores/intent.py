@@ -114,6 +114,19 @@ class IntentCore:
         self.v = 0.0  # the slew-limited walk commands of the last sample
         self.r = 0.0
 
+    def follow(self, v_ff: float = 0.0, yaw_rate_ff: float = 0.0) -> None:
+        """The commands the loops actually follow instead of this core's (0 while the motors
+        get 0 V; the supervisor's stop ramp in a protective stop): the slew-limited state
+        continues from them, so when the loops follow this core again its command starts
+        where theirs ended and rises at the walk limits (after a reset with the hands still
+        pushing it stepped from 0 to 0.39 m/s in one sample)."""
+        for name, v in (("v_ff", v_ff), ("yaw_rate_ff", yaw_rate_ff)):
+            if not math.isfinite(v):
+                raise ParamError(f"intent: follow {name}={v!r} is not finite")
+        self.v, self.r = float(v_ff), float(yaw_rate_ff)
+        if self.mode == "goto":
+            self.goto.v = float(v_ff)  # its speed slew (its yaw rate has none)
+
     def set_goal(self, x: float, y: float, yaw: float) -> None:
         """A go-to goal in the odom frame (m, m, rad): switches to go-to mode."""
         for name, v in (("x", x), ("y", y), ("yaw", yaw)):

@@ -74,19 +74,31 @@ class VelocityLoop:
         self.v_f = None
         self.walking = False   # bool or (N,) mask: the last sample's walk command was non-zero
         self.rest_integ = self.integ  # the integrator when the current walk began
+        self.unrestored = False  # bool or (N,) mask: the last walk ended without a restore
 
     def walk_edge(self, walking, restore=True) -> None:
         """Called every sample with whether the motion command is non-zero (bool or (N,) mask):
         remembers the integrator as a walk begins and, with restore_balance_point_after_walk,
         puts it back as the walk ends (the walker's push ends with it). ``restore`` False (the
-        supervisor's stop ramp ended the walk, the walker may still push): keep what it learnt."""
-        if is_batch(walking) or is_batch(self.walking) or is_batch(restore):
+        supervisor's stop ramp ended the walk, the walker may still push): keep what it learnt,
+        and keep the rest value for the walk that follows it (after a reset with the hands
+        still pushing, a walk that began with the learnt lean stored that as the balance point:
+        the next let-go restored it and rolled back at 0.175 m/s instead of 0.075)."""
+        if is_batch(walking) or is_batch(self.walking) or is_batch(restore) or \
+                is_batch(self.unrestored):
             begin = np.logical_and(walking, np.logical_not(self.walking))
-            end = np.logical_and(self.walking, np.logical_not(walking))
-            end = np.logical_and(end, restore)
+            ended = np.logical_and(self.walking, np.logical_not(walking))
+            end = np.logical_and(ended, restore)
+            kept = np.logical_or(self.unrestored, np.logical_and(ended, np.logical_not(restore)))
+            store = np.logical_and(begin, np.logical_not(kept))
+            self.unrestored = np.logical_and(kept, np.logical_not(begin))
         else:
-            begin, end = walking and not self.walking, self.walking and not walking and restore
-        self.rest_integ = where(begin, self.integ, self.rest_integ)
+            begin, ended = walking and not self.walking, self.walking and not walking
+            end = ended and restore
+            kept = self.unrestored or (ended and not restore)
+            store = begin and not kept
+            self.unrestored = kept and not begin
+        self.rest_integ = where(store, self.integ, self.rest_integ)
         if self.restore_after_walk:
             self.integ = where(end, self.rest_integ, self.integ)
         self.walking = walking

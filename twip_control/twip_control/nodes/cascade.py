@@ -5,7 +5,10 @@ phase 1 (odometry) fires when the IMU and encoder samples of stamp t_k are paire
 (position -> velocity -> balance, Eq. 19, 15 and the balance loop) fires when the motion command
 of t_k has arrived and phase 1 of t_k is done. Every output carries the stamp t_k. In a
 protective stop with the motors on (the newest /safety/state), the walk command is the
-supervisor's ramp to a stop instead of the intent's (twip_control.safety.walk_override).
+supervisor's ramp to a stop instead of the intent's (twip_control.safety.walk_override). While
+the newest /device/motor_cmd is 0 V on both motors (gated), the loops are reset before each
+step (odometry kept): nothing winds up on an output that is not applied
+(twip_control.safety.applied_voltage).
 """
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ import time
 from twip_control.cores.cascade import CascadeCore
 from twip_control.nodes._common import control_section, declare_design, join_values
 from twip_control.nodes.design_cache import controller
-from twip_control.nodes._decision import NewestDecision
+from twip_control.nodes._decision import NewestDecision, NewestMotorCommand
 from twip_msgs_py import convert as cv
 from twip_msgs_py.frames import attitude_from_wire
 from twip_msgs_py.join import StampJoin
@@ -51,6 +54,7 @@ class Cascade(ShellNode):
         self.count("wheels.missing", 0)
         self.timeout_timer(self.p["encoder_timeout_s"], self._on_wall_tick)
         self.decision = NewestDecision(self)
+        self.motors = NewestMotorCommand(self)
 
     def _sensor(self, key, s):
         self.mark_started()
@@ -95,6 +99,8 @@ class Cascade(ShellNode):
         cmd = got["intent"]
         k = cmd.stamp_ns
         wc = self.decision.walk_command(cmd)
+        if self.motors.gated():  # 0 V on the motors: no windup, start from rest when it ends
+            self.core.reset_loops()
         co = self.core.step(wc.v_ff, wc.e_p, walker_release=not wc.overridden)
         # V_psi first: the mixer (and so the plant) waits for it; the state is for the record
         self.pub_v.publish(cv.voltage_to_msg("balance_voltage", k, co.v_psi))

@@ -12,6 +12,12 @@ the cascade publishes for it) is stepped with the missing grips at 0 N -- hands 
 intent stops the walk and the position loop holds -- instead of stalling the graph. Counted in
 ``join.forced``; a grip arriving after that is refused as late.
 
+The walk command's slew state continues from what the loops follow (``IntentCore.follow``):
+0 while the newest /device/motor_cmd is 0 V on both motors (gated: no walk command builds up
+under hands on the handrail of a robot not yet engaged), the supervisor's stop ramp while the
+newest /safety/state overrides it (a protective stop: after the reset the command rises from
+there at the walk limits instead of jumping to the hands' speed).
+
 One grip silent while the other pushes (``one_sided_grip_warn_s``; safety.grip.OneSidedGrip):
 the robot holds (Eq. 32 needs both grips), and /diagnostics turns WARN naming the silent side,
 with one log line when it starts and one when it ends: a hand off, or that sensor unplugged.
@@ -26,6 +32,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from twip_control.cores.intent import IntentCore
 from twip_control.safety.grip import OneSidedGrip
 from twip_control.nodes._common import control_section, join_values
+from twip_control.nodes._decision import NewestDecision, NewestMotorCommand
 from twip_msgs_py import convert as cv
 from twip_msgs_py.join import StampJoin
 from twip_msgs_py.node_tools import (ConfigError, ShellNode, Stage, build_core, declare_tree,
@@ -71,6 +78,8 @@ class HandrailIntent(ShellNode):
                        lambda s: self._in("right", s[0], s[1]))
         self.subscribe("odom", lambda m, **kw: cv.odom_from_msg(m, "odom", **kw), self._odom)
         self.timeout_timer(self.force_timeout, self._on_wall_tick)
+        self.decision = NewestDecision(self)
+        self.motors = NewestMotorCommand(self)
 
     def _on_wall_tick(self):
         """Step the oldest sample whose grips did not both come in force_timeout_s."""
@@ -123,8 +132,16 @@ class HandrailIntent(ShellNode):
 
     def _step(self, stamp, got, odom):
         cmd = self.core.step(got["left"], got["right"], odom)
-        self.pub.publish(cv.intent_to_msg(cv.IntentSample(stamp, cmd.e_p, cmd.phi_cmd, cmd.v_ff,
-                                                          cmd.yaw_rate_ff)))
+        out = cv.IntentSample(stamp, cmd.e_p, cmd.phi_cmd, cmd.v_ff, cmd.yaw_rate_ff)
+        self.pub.publish(cv.intent_to_msg(out))
+        # the slew state continues from what the loops follow: 0 while the motors get 0 V, the
+        # supervisor's ramp in a protective stop (cores/intent.py IntentCore.follow)
+        if self.motors.gated():
+            self.core.follow(0.0, 0.0)
+        else:
+            wc = self.decision.walk_command(out)
+            if wc.overridden:
+                self.core.follow(wc.v_ff, wc.yaw_rate_ff)
         self.stage.done(stamp)
         self._report_one_sided(stamp, got["left"], got["right"])
         self.tick_diagnostics(stamp)

@@ -3,7 +3,9 @@
 Thin shell over twip_control.cores.steering.SteeringLoop (W_phi K_phi, Eq. 30-31, discrete),
 fired when the IMU sample and the motion command of stamp t_k are paired. In a protective stop
 with the motors on, the yaw-rate command is the supervisor's ramp to zero
-(twip_control.safety.walk_override).
+(twip_control.safety.walk_override). While the newest /device/motor_cmd is 0 V (gated), the loop
+is reset before each step: the heading reference restarts from the heading
+(twip_control.safety.applied_voltage).
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import sys
 from twip_control.cores.steering import SteeringLoop
 from twip_control.nodes._common import control_section, declare_design, join_values
 from twip_control.nodes.design_cache import controller
-from twip_control.nodes._decision import NewestDecision
+from twip_control.nodes._decision import NewestDecision, NewestMotorCommand
 from twip_msgs_py import convert as cv
 from twip_msgs_py.frames import attitude_from_wire
 from twip_msgs_py.join import StampJoin
@@ -32,6 +34,7 @@ class Steering(ShellNode):
         self.subscribe("imu", cv.imu_from_msg, lambda s: self._in("imu", s))
         self.subscribe("intent", cv.intent_from_msg, lambda s: self._in("intent", s))
         self.decision = NewestDecision(self)
+        self.motors = NewestMotorCommand(self)
 
     def _in(self, key, s):
         self.mark_started()
@@ -42,6 +45,8 @@ class Steering(ShellNode):
         imu, cmd = got["imu"], got["intent"]
         phi = attitude_from_wire(imu.orientation, imu.angular_velocity).phi
         wc = self.decision.walk_command(cmd)
+        if self.motors.gated():  # 0 V on the motors: the heading reference restarts from phi
+            self.core.reset()
         so = self.core.step(phi, wc.yaw_rate_ff, wc.phi_cmd)
         self.pub_v.publish(cv.voltage_to_msg("steering_voltage", cmd.stamp_ns, so.v_phi))
         self.stage.done(cmd.stamp_ns)
