@@ -15,10 +15,10 @@
         # Handrail FSRs (ref. [38], FSR guide): R_fsr = ref_ohm (F / ref_force_n)^-exponent in a
         # divider with divider_ohm, read by the Arduino Due's 12-bit ADC (the Due: Section 2;
         # 12 bit: its datasheet, ref. [34]; the FSRs: Section 5)
-        adc_full_scale: 4095.0
-        divider_ohm: 10000.0
+        adc_full_scale: 4095.0     # ADC counts at the full-scale voltage (12 bit: 2^12 - 1)
+        divider_ohm: 10000.0       # divider resistor R_M, Ohm (assumption: not in the paper)
         ref_ohm: 30000.0           # ~30 kOhm at 1 N (FSR guide resistance-force curve)
-        ref_force_n: 1.0
+        ref_force_n: 1.0           # the force at which the FSR reads ref_ohm, N
         exponent: 0.9              # log-log slope slightly below 1: the FSR nonlinearity
         min_counts: 8.0            # below: no hand on the grip, 0 N
 cascade:

@@ -19,13 +19,17 @@ safety_supervisor:
         imu_max_age_periods: 3.0   # stale IMU: motors off (issue 6)
         encoder_max_age_periods: 3.0  # stale encoders: balance only, controlled stop
         force_max_age_periods: 3.0    # stale force sensors: hands off
-        hands_on_samples: 2
-        hands_off_samples: 4       # 0.1 s at 40 Hz
-        standstill_speed: 0.02     # m/s
-        standstill_samples: 8
+        hands_on_samples: 2        # consecutive samples with a grip detected (safety.grip) before
+                                   # walking (0.05 s at 40 Hz)
+        hands_off_samples: 4       # consecutive samples without a grip before the controlled
+                                   # stop (0.1 s at 40 Hz)
+        standstill_speed: 0.02     # m/s: below this the robot counts as standing still
+        standstill_samples: 8      # consecutive samples below standstill_speed to count as
+                                   # standing still (0.2 s at 40 Hz)
       grip:
         on_threshold: 3.0          # N, above the paper's 2 N intent threshold (Eq. 32)
-        off_threshold: 1.5         # N
+        off_threshold: 1.5         # N: a grip below this counts as released (hysteresis,
+                                   # below on_threshold)
       walk_limits:
         v_max_forward: 0.5         # m/s, = handrail_intent walk_speed_limit_mps
         v_max_backward: 0.2        # m/s

@@ -61,6 +61,7 @@ def test_a_running_node_describes_its_parameters_with_the_config_comment():
         assert expected and expected.endswith("(control.yaml)")
         assert d.description == expected
         assert d.floating_point_range[0].to_value == 48.0  # the unit's range (_v)
+        assert 0.0 < d.floating_point_range[0].from_value < 1e-300  # > 0: the mixer refuses 0 V
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)

@@ -282,6 +282,14 @@ def test_an_open_fsr_reads_adc_noise_which_the_driver_floors_to_zero(env):
     assert np.array_equal(np.stack(batch, axis=1), counts)
 
 
+@pytest.mark.parametrize("fraction", [-0.1, 1.5, 5.0])
+def test_a_hand_push_fraction_outside_0_1_is_refused_naming_it(env, fraction):
+    with pytest.raises(SimConfigError, match=rf"plant_sim.hand_push_fraction={fraction}: must "
+                                             r"be in \[0, 1\]"):
+        make(env, sim={"hand_push_fraction": fraction})
+    make(env, sim={"hand_push_fraction": 1.0})  # the bound itself is accepted
+
+
 @pytest.mark.parametrize("stop", ["end_of_run", "sigint_mid_run"])
 def test_plant_sim_stamps_every_diagnostics_report_on_sim_time(tmp_path, stop):
     """plant_sim runs on the wall clock (it owns sim time, use_sim_time false): its last

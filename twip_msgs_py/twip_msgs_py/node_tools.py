@@ -28,7 +28,8 @@ from twip_msgs_py.config_check import ConfigFileError
 from twip_msgs_py.config_comments import describe
 from twip_msgs_py.paths import config_dir
 from twip_msgs_py.qos import qos_profile
-from twip_msgs_py.units import range_for
+from twip_msgs_py.units import choices_for, out_of_range, range_for
+from twip_msgs_py.units import has_name_range as _table_has
 
 _PTYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
           bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING}
@@ -102,6 +103,7 @@ def declare_params(node: Node, specs: Sequence[ParamSpec]) -> dict:
     if cdir is not None:
         specs = [dataclasses.replace(s, description=d) if d else s
                  for s in specs for d in (describe(node.get_name(), s.name, cdir),)]
+    specs = [_with_table_range(node.get_name(), s) for s in specs]
     by_name = {s.name: s for s in specs}
     values = {}
     for s in specs:
@@ -131,6 +133,20 @@ def declare_params(node: Node, specs: Sequence[ParamSpec]) -> dict:
 
     node.add_on_set_parameters_callback(_on_set)
     return values
+
+
+def _with_table_range(node_name: str, s: ParamSpec) -> ParamSpec:
+    """A number declared without a range gets the one twip_msgs_py.units has for its name (and
+    its choices), e.g. the serial parameters of the bridges."""
+    if s.ptype not in (int, float) or s.lo is not None or s.hi is not None:
+        return s
+    lo, hi = range_for(s.name, node_name)
+    if lo is None and hi is None or not _table_has(s.name, node_name):
+        return s
+    if s.ptype is int:
+        lo, hi = (None if lo is None else math.ceil(lo)), (None if hi is None else math.floor(hi))
+    ch = s.choices if s.choices is not None else choices_for(s.name, node_name)
+    return dataclasses.replace(s, lo=lo, hi=hi, choices=ch)
 
 
 def declare_mapping(node: Node, prefix: str, defaults: dict, description: str) -> dict:
@@ -166,16 +182,21 @@ def unflatten(flat: dict) -> dict:
 def declare_tree(node: Node, tree: dict, prefix: str = "", description: str = "",
                  skip: Sequence[str] = ()) -> dict:
     """Declare every leaf of a config tree (its file value as the default, its type fixed,
-    a range from the unit suffix, the comment on its line in config/ as its description);
+    numbers with the range of twip_msgs_py.units (by name, else by unit suffix), the comment on
+    its line in config/ as its description);
     returns the tree of the values the node got."""
     specs = []
     for name, v in flatten(tree, prefix).items():
         if any(name.startswith(s) for s in skip) or isinstance(v, (list, tuple)) or v is None:
             continue
-        lo, hi = range_for(name) if isinstance(v, float) else (None, None)
-        if lo is not None and not lo <= v <= hi:  # the file itself is out of range: refuse
-            raise ConfigError(f"{node.get_name()}: config value {name}={v!r} is outside the "
-                              f"range [{lo}, {hi}] of its unit")
+        num = isinstance(v, (int, float)) and not isinstance(v, bool)
+        lo, hi = range_for(name, node.get_name()) if num else (None, None)
+        if isinstance(v, int) and not isinstance(v, bool):  # an integer range for an integer
+            lo = None if lo is None else math.ceil(lo)
+            hi = None if hi is None else math.floor(hi)
+        bad = out_of_range(name, v, node.get_name()) if num else None
+        if bad:  # the file itself is out of range: refuse
+            raise ConfigError(f"{node.get_name()}: config value {bad}")
         specs.append(ParamSpec(name, v, f"{description} {name}".strip(), lo=lo, hi=hi))
     vals = declare_params(node, specs)
     tree_out = unflatten(vals)

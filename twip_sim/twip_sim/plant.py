@@ -106,6 +106,10 @@ class PlantSimCore:
                                  "the IMU's Euler yaw is undefined)")
         self.floor = math.radians(floor)
         self.push_fraction = sim_cfg["hand_push_fraction"]
+        if not 0.0 <= self.push_fraction <= 1.0:
+            raise SimConfigError(f"plant_sim.hand_push_fraction={self.push_fraction!r}: must be "
+                                 "in [0, 1] (the share of the measured grip force that pushes "
+                                 "the body; config/sim.yaml: > ~0.1 cannot be held)")
         bp = sim_cfg["balance_point_deg"] if balance_point_deg is None else balance_point_deg
         self.delta = np.broadcast_to(np.radians(np.asarray(bp, float)), (self.n,)).copy()
         # the floor is met at the body's (IMU's) pitch +-floor: state pitch = body pitch - delta
