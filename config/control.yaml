@@ -35,7 +35,8 @@ cascade:
       anti_windup: observer        # observer | hanus | none (cores/lti.py; the delivered psi
                                    # controller has zeros at z = 1, so Hanus is not stable)
       aw_q: 1.0                    # dual-Riccati weights of the observer anti-windup gain
-      aw_r: 1.0
+      aw_r: 1.0                    # its measurement-noise weight (with aw_q: the observer
+                                   # gain's speed)
     velocity:
       psi_ref_limit_deg: 3.0       # |psi_ref| <= 3 deg, Section 4.1
       tracking_time_s: 0.15        # back-calculation time (0 = the integral time kp/ki, 1.6 s
@@ -64,9 +65,9 @@ steering:
   ros__parameters:
     voltage_limit_v: 5.0           # |V_phi| limit of the steering output (ours: the paper gives
                                    # none; the 5 V of Section 3's |V_psi| bound)
-    anti_windup: observer
-    aw_q: 1.0
-    aw_r: 1.0
+    anti_windup: observer          # observer | hanus | none (cores/lti.py), as the balance loop's
+    aw_q: 1.0                      # dual-Riccati weights of the observer anti-windup gain (state)
+    aw_r: 1.0                      # and measurement noise
     max_heading_error_deg: 30.0    # heading reference may lead the heading by at most this much
 mixer:
   ros__parameters:
@@ -85,13 +86,13 @@ handrail_intent:
       sensor_half_distance_m: 0.2  # d of Eq. (33) (no value printed: 0.2 m assumed); must match
                                    # the handrail (plant d_handrail)
       walk_reference_force_n: 15.0   # Section 5: "about 0.4 m/s when F is about 15 N"
-      walk_reference_speed_mps: 0.4
+      walk_reference_speed_mps: 0.4  # m/s at walk_reference_force_n (Section 5: about 0.4 m/s)
       walk_speed_limit_mps: 0.5    # walk mode speed limit
       walk_backward_limit_mps: 0.2 # walking backwards (pulling the handrail): at most this fast;
                                    # = safety walk_limits v_max_backward
       turn_reference_torque_nm: 0.5  # Section 5: "about 15 deg/s when T is about 0.5 Nm"
-      turn_reference_rate_dps: 15.0
-      max_turn_rate_dps: 30.0
+      turn_reference_rate_dps: 15.0  # deg/s at turn_reference_torque_nm (Section 5: about 15 deg/s)
+      max_turn_rate_dps: 30.0      # deg/s: the walk-mode yaw-rate command limit (ours)
       torque_deadband_nm: 0.1      # |T| below: no turn (sensor noise); not in the paper
       min_grip_n: 0.3              # no turn unless both grips read at least this (a hand off, or
                                    # an unplugged sensor reading 0 N, is no twist); not in the paper

@@ -24,10 +24,7 @@ REMAP = ["--ros-args"] + [a for t in ("imu", "encoders", "handrail", "motor_cmd"
                           for a in ("-r", f"/device/{t}:=/emu/device/{t}")]
 # descriptions still only the name: keys whose config lines belong to other sections of
 # config/control.yaml (cascade, steering, handrail_intent); a shrinking list
-NO_COMMENT_YET = {("cascade", "balance.aw_r"), ("steering", "anti_windup"), ("steering", "aw_q"),
-                  ("steering", "aw_r"), ("handrail_intent", "intent.walk_reference_speed_mps"),
-                  ("handrail_intent", "intent.turn_reference_rate_dps"),
-                  ("handrail_intent", "intent.max_turn_rate_dps")}
+NO_COMMENT_YET: set = set()  # every config line has its comment (2026-12-22)
 
 
 @pytest.fixture(scope="module")
