@@ -218,6 +218,8 @@ def test_the_forward_acceleration_is_over_the_time_between_imu_ticks(env):
     ({"integration_rate_hz": 40.0}, "integration_rate_hz=40.0: below the 1000 Hz"),
     ({"imu": {"output_rate_hz": 0.0}}, "output_rate_hz=0.0: must be > 0"),
     ({"imu": {"output_rate_hz": 300.0}}, "output_rate_hz=300.0: its period must be a whole"),
+    ({"imu": {"gyro_lsb_dps": 0.0}}, "imu.gyro_lsb_dps=0.0: must be > 0 (a quantization step"),
+    ({"imu": {"angle_lsb_deg": 0.0}}, "imu.angle_lsb_deg=0.0: must be > 0"),
 ])
 def test_integration_and_imu_rates_are_checked(env, over, words):
     scfg = env[1]

@@ -77,6 +77,11 @@ class ImuModel:
     def __init__(self, params: Mapping[str, Any], noise: bool):
         from ._cfg import check_section
         p = check_section(params, IMU_KEYS, "plant_sim.imu")
+        for k in ("angle_lsb_deg", "gyro_lsb_dps", "accel_lsb_mps2"):  # quantization steps
+            if not p[k] > 0.0:
+                from ._cfg import SimConfigError
+                raise SimConfigError(f"plant_sim.imu.{k}={p[k]!r}: must be > 0 (a quantization "
+                                     "step; the readings are divided by it)")
         self.rate = p["output_rate_hz"]
         self.angle_lsb = math.radians(p["angle_lsb_deg"])
         self.gyro_lsb = math.radians(p["gyro_lsb_dps"])
