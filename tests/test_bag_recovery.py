@@ -5,7 +5,11 @@
    of the stream that ends less than 1 s before the kill.
 2. Truncating a complete bag anywhere leaves a prefix that reindex turns into a valid bag
    holding a prefix of the original messages (pure file test, no ROS).
+3. The readers (`twip bag info`, `analyze`, `replay`) read a recovered copy of a truncated bag
+   and leave the bag's files as they were; only `twip bag reindex` repairs in place.
 """
+import hashlib
+import os
 import shutil
 import signal
 import subprocess
@@ -92,7 +96,7 @@ def complete_bag(tmp_path_factory):
 
 def _file_order(bag):
     """(topic, log_time, data) in file order (the recorder writes in callback order, which is
-    not strictly log-time order across topics)."""
+    not strictly log-time order across topics); ``bag``: a bag folder or an .mcap file."""
     from mcap.reader import make_reader
     with open(reindex.mcap_path(bag), "rb") as f:
         return [(c.topic, m.log_time, m.data)
@@ -111,10 +115,16 @@ def test_truncated_anywhere_recovers_a_prefix(complete_bag, tmp_path):
         path = reindex.mcap_path(work)
         with open(path, "r+b") as f:
             f.truncate(int(size * frac))
-        r = BagReader(work, quiet=True)  # the reader repairs it itself
+        before = _files(work)
+        r = BagReader(work, quiet=True)  # the reader reads a recovered copy
         assert r.report is not None and not r.report.was_complete
-        got = _file_order(work)
+        assert r.path != path and _files(work) == before  # the bag itself is untouched
+        got = _file_order(r.path)
         assert got == full[:len(got)], frac
+        assert sum(r.counts.values()) == len(got)
+        rep = reindex.reindex(work)  # what `twip bag reindex` does: the repair in place
+        assert not rep.was_complete and rep.messages == len(got)
+        assert _file_order(work) == got
         with Reader(work) as rr:  # and rosbags reads the repaired bag
             assert len(rr.connections) == len(contract.TOPICS)
             assert sorted((c.topic, t, bytes(raw)) for c, t, raw in rr.messages()) == \
@@ -125,6 +135,40 @@ def test_truncated_anywhere_recovers_a_prefix(complete_bag, tmp_path):
     before = reindex.mcap_path(complete_bag).read_bytes()
     assert reindex.reindex(complete_bag).was_complete
     assert reindex.mcap_path(complete_bag).read_bytes() == before
+
+
+def _files(d) -> dict:
+    """{relative path: md5} of every file under ``d``."""
+    return {str(p.relative_to(d)): hashlib.md5(p.read_bytes()).hexdigest()
+            for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+def test_readers_leave_a_truncated_bag_as_it_is_reindex_repairs_it(complete_bag, tmp_path):
+    """`bag info`, `analyze` and `replay` of a footer-less bag say they read a recovered copy
+    and modify no file (the reviewer's case: info rewrote the .mcap and wrote metadata.yaml);
+    `twip bag reindex` then repairs it in place."""
+    work = tmp_path / "cut"
+    shutil.copytree(complete_bag, work)
+    os.remove(work / "metadata.yaml")  # a bag folder whose metadata.yaml was lost too
+    path = reindex.mcap_path(work)
+    with open(path, "r+b") as f:
+        f.truncate(int(path.stat().st_size * 0.6))
+    before = _files(work)
+    for argv in (["bag", "info", work], ["analyze", work, "--source", "truth"],
+                 ["replay", work, "--topics", "hands_left", "--rate", "20"]):
+        out = subprocess.run([PY, "-m", "twip_bringup.cli", *map(str, argv)],
+                             capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0, (argv, out.stderr)
+        assert f"twip: {work}: no footer (recorder killed?): reading a recovered copy" in \
+            out.stderr and "the bag is not modified" in out.stderr, (argv, out.stderr)
+        assert _files(work) == before, argv
+    assert f"file:      {path}\nread from: " in subprocess.run(
+        [PY, "-m", "twip_bringup.cli", "bag", "info", str(work)], capture_output=True,
+        text=True, timeout=60).stdout
+    out = subprocess.run([PY, "-m", "twip_bringup.cli", "bag", "reindex", str(work)],
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0 and "recovered" in out.stdout, out.stderr
+    assert reindex.is_complete(path) and (work / "metadata.yaml").is_file()
 
 
 def test_a_bag_in_recording_is_never_rewritten(tmp_path):

@@ -37,7 +37,9 @@ def run(args) -> int:
         print(f"twip bag info: {e}", file=sys.stderr)
         return 1
     dur = (r.end_ns - r.start_ns) / 1e9 if r.message_count else 0.0
-    print(f"file:      {r.path}")
+    print(f"file:      {r.source}")
+    if r.path != r.source:  # a footer-less bag: what was read (the bag is left as it is)
+        print(f"read from: {r.path} (recovered copy; `twip bag reindex` repairs the bag)")
     print(f"profile:   {r.header.profile}   library: {r.header.library}")
     print(f"messages:  {r.message_count}   duration: {dur:.3f} s")
     for name, typ in sorted(r.topics.items()):

@@ -1,9 +1,10 @@
 """Read a bag folder (or a bare .mcap) written by the recorder, ``ros2 bag`` or rosbags.
 
-A bag without footer (its recorder was killed) is repaired first with ``reindex`` (announced on
-stderr), so every tool that reads through here (analyze, replay, bag info) just works after a
-crash. A bag still being recorded is never touched: the reader recovers a snapshot copy of
-it in a temporary folder and reads that (what was synced so far). Messages come in log-time
+A bag without footer (its recorder was killed, or it is still being recorded) is never modified
+here: the reader recovers a copy of it into a temporary folder (``reindex.recover_into``,
+announced on stderr) and reads that, so every tool that reads through here (analyze, replay, bag
+info) just works after a crash and leaves the user's files as they were; ``twip bag reindex``
+is the command that repairs a bag in place. Messages come in log-time
 order; ``decoded()`` turns the CDR bytes into rclpy messages (rclpy's own deserializer,
 imported lazily: the rest of this module needs no ROS).
 """
@@ -12,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import pathlib
-import shutil
 import sys
 import tempfile
 from typing import Iterable, Iterator, Optional
@@ -44,27 +44,28 @@ class BagReader:
     def __init__(self, bag, recover: bool = True, quiet: bool = False):
         self.bag = pathlib.Path(bag)
         self.path = rx.mcap_path(self.bag)
+        self.source = self.path  # the bag's own .mcap (path: what is read, a recovered copy)
         self.report: Optional[rx.ReindexReport] = None
         self.snapshot = None  # TemporaryDirectory holding the copy of a bag in recording
         if not rx.is_complete(self.path):
             if not recover:
                 raise ValueError(f"{self.path} has no footer (recorder killed?); run "
                                  f"`twip bag reindex {self.bag}`")
-            if rx.in_use(self.path):
-                self.snapshot = tempfile.TemporaryDirectory(prefix="twip_bag_snapshot_")
-                copy = pathlib.Path(self.snapshot.name) / self.path.parent.name
-                copy.mkdir()
-                meta = self.path.parent / "metadata.yaml"
-                if self.bag.is_dir() and meta.is_file():
-                    shutil.copyfile(meta, copy / "metadata.yaml")
-                shutil.copyfile(self.path, copy / self.path.name)
-                self.report = rx.reindex(copy if self.bag.is_dir() else copy / self.path.name)
-                self.path = copy / self.path.name
+            # never modify the user's bag here: recover a copy into a temporary folder (kept
+            # as long as this reader) and read that; `twip bag reindex` repairs in place
+            live = rx.in_use(self.path)
+            self.snapshot = tempfile.TemporaryDirectory(prefix="twip_bag_recovered_")
+            copy = pathlib.Path(self.snapshot.name) / self.path.parent.name
+            self.report = rx.recover_into(self.bag, copy)
+            self.path = self.report.path
+            if live:
                 note = f"{self.bag} is being recorded: reading a snapshot ({self.report.messages}" \
                        f" messages synced so far)"
             else:
-                self.report = rx.reindex(self.bag)
-                note = self.report.summary()
+                note = (f"{self.bag}: no footer (recorder killed?): reading a recovered copy "
+                        f"({self.report.messages} messages on {len(self.report.topics)} topics; "
+                        f"{self.report.bytes_dropped} trailing bytes left out); the bag is not "
+                        f"modified: `twip bag reindex {self.bag}` repairs it in place")
             if not quiet:
                 print(f"twip: {note}", file=sys.stderr)
         with open(self.path, "rb") as f:

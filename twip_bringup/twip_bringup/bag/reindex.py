@@ -157,8 +157,22 @@ def reindex(bag, force: bool = False) -> ReindexReport:
         return _reindex(bag, path, force)
 
 
-def _reindex(bag, path: pathlib.Path, force: bool) -> ReindexReport:
+def recover_into(bag, out_dir) -> ReindexReport:
+    """Write the recovered (complete) MCAP of ``bag`` into folder ``out_dir`` (with a
+    metadata.yaml if ``bag`` is a folder), leaving the bag itself as it is: what the readers
+    (bag info, analyze, replay) do with a footer-less bag. Works on a bag in recording too (what
+    was written so far); the report's path is the recovered file."""
+    path = mcap_path(bag)
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return _reindex(bag, path, True, dest=out_dir / path.name)
+
+
+def _reindex(bag, path: pathlib.Path, force: bool,
+             dest: Optional[pathlib.Path] = None) -> ReindexReport:
+    """Rewrite ``path`` in place, or into ``dest`` (then ``path`` is only read)."""
     bag_dir = path.parent if pathlib.Path(bag).is_dir() else None
+    out = dest or path
     if is_complete(path) and not force:
         from mcap.reader import make_reader
         with open(path, "rb") as f:
@@ -174,7 +188,7 @@ def _reindex(bag, path: pathlib.Path, force: bool) -> ReindexReport:
         except (FileNotFoundError, ValueError):
             old_meta = None
 
-    tmp = path.with_name(path.name + ".reindex")
+    tmp = out.with_name(out.name + ".reindex")
     f = open(tmp, "wb")
     w = Writer(f, compression=CompressionType.NONE)
     header = next((r for r in records if isinstance(r, Header)), None)
@@ -238,8 +252,8 @@ def _reindex(bag, path: pathlib.Path, force: bool) -> ReindexReport:
     f.flush()
     os.fsync(f.fileno())
     f.close()
-    os.replace(tmp, path)
+    os.replace(tmp, out)
     if bag_dir is not None:
-        md.write_atomic(bag_dir / "metadata.yaml", meta_text)
-    return ReindexReport(path, False, n, len(data) - end,
+        md.write_atomic(out.parent / "metadata.yaml", meta_text)
+    return ReindexReport(out, False, n, len(data) - end,
                          {k: v.message_count for k, v in topics.items()})
