@@ -2,7 +2,7 @@
 
 A real recorder records a real publisher's synthetic run; the analyzer's numbers are compared
 with ``twip_sim.metrics.table2`` applied directly to the arrays the publisher sent. A truncated
-copy of the bag (killed recorder) is analyzed too: it is repaired on the fly and its numbers are
+copy of the bag (killed recorder) is analyzed too: through a recovered copy, and its numbers are
 those of the prefix that survived.
 """
 import csv
@@ -97,7 +97,7 @@ def test_metrics_equal_the_metrics_module_on_the_published_arrays(run):
 def test_many_bags_csv_plots_and_a_truncated_bag(run):
     tmp, bag, cut, a = run
     out = _analyze(bag, cut, "--json", "--csv", tmp / "runs.csv", "--plot", tmp / "plots")
-    assert "recovered" in out.stderr  # the truncated copy was repaired on the way
+    assert "recovered" in out.stderr  # the truncated bag was read through a recovered copy
     res = json.loads(out.stdout)
     assert [r["bag"] for r in res] == [str(bag), str(cut)]
     k = _recorded(cut)

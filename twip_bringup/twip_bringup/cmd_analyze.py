@@ -34,7 +34,8 @@ Output: a text summary per bag; ``--json`` prints the ``twip sim --json`` object
 (``bag``, ``source``, ``scenario`` (from the recorder's run_info ``scenario=...``),
 ``balance_point_deg`` and where it came from (``psi_target_from``), ``samples``, ``duration_s``,
 ``metrics``, ``rejected``), one object for one bag, a list for several; ``--csv`` writes one
-row per bag (``rejected``: the total). Footer-less bags (killed recorder) are repaired first.
+row per bag (``rejected``: the total). Footer-less bags (killed recorder) are read through a
+recovered copy, left as they are (``twip bag reindex`` repairs in place).
 
 Nothing is dropped silently: a message that cannot be decoded, or that fails the check a
 subscriber makes (twip_msgs_py.convert ``*_from_msg``: frame, layout, finite in-range values), is

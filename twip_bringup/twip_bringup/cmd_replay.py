@@ -8,8 +8,8 @@ the run. Timing:
 - ``stamp``: the header stamps (``/clock``: its time), i.e. the simulation timeline. Use this for
   bags of lockstep runs, which were recorded faster than real time.
 ``--rate R`` plays R times faster. Each topic is published with its contract QoS (or, for a
-topic outside the contract, the QoS the bag recorded as offered). A footer-less bag is repaired
-first (see ``twip bag reindex``).
+topic outside the contract, the QoS the bag recorded as offered). A footer-less bag is read
+through a recovered copy and left as it is (``twip bag reindex`` repairs it in place).
 
 Time bases (``--timing stamp``): a bag can hold stamps of different clocks, e.g. wall-clock
 ``/sim/hands/*`` from ``twip teleop`` without ``--sim-time`` among the simulation's stamps, or
