@@ -117,6 +117,9 @@ NAME_RANGES = {
     # plant_sim (twip_sim/_cfg.py: every number >= 0; plant.py)
     "integration_rate_hz": (1000.0, 1e6),  # MIN_INTEGRATION_RATE_HZ (issue 4)
     "imu.output_rate_hz": _pos(1e6),
+    # quantization steps (twip_sim/sensors.py: > 0, the readings are divided by them)
+    "imu.angle_lsb_deg": _pos(360.0), "imu.gyro_lsb_dps": _pos(2000.0),
+    "imu.accel_lsb_mps2": (POSITIVE, None),
     "hand_push_fraction": (0.0, 1.0),  # a share of the grip force (plant.py)
     "imu.gyro_noise_density_dps_rthz": (0.0, None), "fsr.noise_counts": (0.0, None),
     "fsr.force_noise_rel": (0.0, None),
