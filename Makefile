@@ -16,9 +16,17 @@ $(VENV)/.deps-installed: requirements.txt
 	@touch $@
 
 # Regular (non-editable) install: editable installs carry no data files, so `ros2 run` and
-# the ament index would not see the packages (docs/running.md).
-install: $(VENV)/.deps-installed
+# the ament index would not see the packages (docs/running.md). Only when a source, config or
+# launch file changed: a forced reinstall on every make also replaced the packages under
+# running processes and dropped numba's compiled-kernel cache (the next sweep recompiled).
+SOURCES := $(shell find $(PACKAGES) config tools -type f \( -name '*.py' -o -name '*.yaml' \
+	-o -name '*.cfg' -o -name 'package.xml' -o -path '*/resource/*' \) -not -path '*/build/*' \
+	-not -path '*/__pycache__/*' -not -path '*.egg-info/*' 2>/dev/null)
+install: $(VENV)/.pkgs-installed
+
+$(VENV)/.pkgs-installed: $(VENV)/.deps-installed $(SOURCES)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall $(addprefix ./,$(PACKAGES))
+	@touch $@
 
 # The full node graph (every node its own process) with the simulated plant, in lockstep,
 # recorded to an MCAP bag; ends with the Table-2-style summary and the paths of bag and plots.

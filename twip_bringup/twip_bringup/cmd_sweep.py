@@ -48,6 +48,10 @@ def run(args) -> int:
                   f"{', '.join(f'{v:g}' for v in dup)}", file=sys.stderr)
             return 2
     sets = (list(offline.paper_outer_loop_sets()) if args.paper_outer_loops else []) + args.set
+    n = len(args.balance_points) * len(args.seeds)
+    print(f"twip sweep: the grid x {len(args.balance_points)} balance point(s) x "
+          f"{len(args.seeds)} seed(s) through position_hold ({n} batch run(s); ~6 s each here, "
+          "longer on the first run after an install while numba compiles)", file=sys.stderr)
     try:
         out = sweep.run(args.params, tuple(args.balance_points), tuple(args.seeds),
                         limit=args.limit, noise=False if args.no_noise else None,
@@ -61,6 +65,8 @@ def run(args) -> int:
     out["outer_loops"] = "paper" if args.paper_outer_loops else "delivered"
     if args.json:
         print(json.dumps(out, indent=2))
+        if out.get("histogram"):  # stdout is the JSON: say where the file went
+            print(f"twip sweep: histogram written to {out['histogram']}", file=sys.stderr)
     else:
         print(f"{out['plants']} plants x {len(out['balance_points_deg'])} balance points x "
               f"{len(out['seeds'])} seeds = {out['runs']} runs in {out['wall_s']:.1f} s: "

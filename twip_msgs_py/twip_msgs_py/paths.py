@@ -6,8 +6,20 @@ import pathlib
 import sys
 
 
+def _checkout_of_venv() -> list:
+    """The source checkout whose ``.venv`` runs this interpreter (``make setup`` creates it
+    there), if it is one: its config/ is what the user edits. Why: the venv holds a copy
+    installed by ``make setup``, and an edit to config/ was silently ignored by ``.venv/bin/twip``
+    and the nodes until the next install."""
+    root = pathlib.Path(sys.prefix).resolve().parent
+    if (root / "twip_bringup" / "setup.py").is_file() and (root / "config").is_dir():
+        return [root / "config"]
+    return []
+
+
 def config_dir() -> pathlib.Path:
-    """The config/ folder: $TWIP_CONFIG_DIR, else the source checkout's, else the installed one.
+    """The config/ folder: $TWIP_CONFIG_DIR, else the source checkout's (the one this module
+    runs from, or the one whose .venv runs it), else the installed one.
 
     Installed copies live in ``<prefix>/share/twip_bringup/config`` (venv or colcon install).
     """
@@ -20,6 +32,7 @@ def config_dir() -> pathlib.Path:
         return path
     candidates = []
     candidates.append(pathlib.Path(__file__).resolve().parents[2] / "config")
+    candidates += _checkout_of_venv()
     prefixes = [sys.prefix] + os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
     candidates += [pathlib.Path(p) / "share" / "twip_bringup" / "config" for p in prefixes if p]
     for c in candidates:
