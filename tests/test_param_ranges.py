@@ -28,13 +28,18 @@ NO_COMMENT_YET: set = set()  # every config line has its comment (2026-12-22)
 
 
 @pytest.fixture(scope="module")
-def declared():
-    """{node: {name: ParameterDescriptor}} of every node class, built in this process."""
+def declared(tmp_path_factory):
+    """{node: {name: ParameterDescriptor}} of every node class, built in this process (in a
+    scratch folder: the recorder without output_dir opens its bag in the working folder)."""
+    import os
+
     import rclpy
     from twip_msgs_py.node_tools import ShellNode
     ctx = rclpy.Context()
     rclpy.init(args=["test"] + REMAP, context=ctx)
     out = {}
+    cwd = os.getcwd()
+    os.chdir(tmp_path_factory.mktemp("nodes_cwd"))
     try:
         for m in MODULES:
             mod = importlib.import_module(m)
@@ -48,6 +53,7 @@ def declared():
                     finally:
                         node.destroy_node()
     finally:
+        os.chdir(cwd)
         rclpy.shutdown(context=ctx)
     return out
 
