@@ -329,3 +329,19 @@ def test_bag_commands_take_a_run_folder_and_name_a_file_that_is_no_bag(tmp_path,
     for argv in (["bag", "info", junk], ["replay", junk], ["analyze", junk]):
         rc, err = _run(argv, capsys)
         assert rc == 1 and f"{junk}: not an MCAP file" in err, (argv, rc, err)
+
+
+def test_output_cut_short_by_the_reader_is_not_an_error():
+    """`twip topics | head -1`: the reader may close the pipe before the output is written; no
+    'failed: [Errno 32] Broken pipe'. Deterministic: the read end is closed before the start."""
+    import os
+    import subprocess
+    import sys
+    r_fd, w_fd = os.pipe()
+    os.close(r_fd)
+    try:
+        r = subprocess.run([sys.executable, "-m", "twip_bringup.cli", "topics"], stdout=w_fd,
+                           stderr=subprocess.PIPE, text=True, env=dict(os.environ), timeout=60)
+    finally:
+        os.close(w_fd)
+    assert r.returncode == 0 and r.stderr == "", (r.returncode, r.stderr)

@@ -48,6 +48,10 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `twip topics | head`: the reader has what it wanted
+        # Python flushes stdout again at exit; point it at /dev/null so that is quiet too
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except cli_types.UsageError as e:  # says all there is to say: no traceback hint
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
