@@ -266,9 +266,11 @@ def test_a_message_stamped_ahead_is_refused_and_skips_no_sample(op):
 
 
 @pytest.mark.parametrize("arg,names", [
-    ("safety.supervisor.fall_angle_deg:=95.0", "supervisor.fall_angle_deg=95.0: must be <= 45"),
-    ("safety.supervisor.engage_angle_deg:=30.0", "engage_angle_deg=30.0: must be <= 10"),
-    ("late_periods:=0", "parameter 'late_periods': Invalid parameter value (0)"),
+    # refused by the declared range (said in its own terms), before any core sees it
+    ("safety.supervisor.fall_angle_deg:=95.0",
+     "parameter 'safety.supervisor.fall_angle_deg': 95.0 is outside (0, 45]"),
+    ("safety.supervisor.engage_angle_deg:=30.0", "engage_angle_deg': 30.0 is outside (0, 10]"),
+    ("late_periods:=0", "parameter 'late_periods': 0 is outside [1, 100]"),
 ])
 def test_a_bad_parameter_stops_start_up_naming_the_key(arg, names):
     out = subprocess.run([sys.executable, "-m", "twip_control.nodes.supervisor", "--ros-args",

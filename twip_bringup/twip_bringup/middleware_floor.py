@@ -72,12 +72,14 @@ ROLES = {
     "imu_driver": _one(("device_imu",), ("imu",)),
     "encoder_driver": _one(("device_encoders",), ("joint_states",)),
     "force_driver": _one(("device_handrail",), ("handrail_left", "handrail_right")),
+    # the controllers' newest /safety/state (stop ramp) and /device/motor_cmd (0 V: hold)
     "handrail_intent": _one(("handrail_left", "handrail_right"), ("intent",),
-                            newest=("odom", "goal")),
+                            newest=("odom", "goal", "safety_state", "device_motor_cmd")),
     "cascade": Role(((("imu", "joint_states"), ("odom",)),
                      (("intent",), ("balance_voltage", "cascade_state"))),
-                    newest=("safety_state",)),
-    "steering": _one(("imu", "intent"), ("steering_voltage",), newest=("safety_state",)),
+                    newest=("safety_state", "device_motor_cmd")),
+    "steering": _one(("imu", "intent"), ("steering_voltage",),
+                     newest=("safety_state", "device_motor_cmd")),
     "mixer": _one(("balance_voltage", "steering_voltage", "safety_state"), ("device_motor_cmd",)),
     # its own /clock subscription besides the time source's (input-timeout stall detection)
     "safety_supervisor": _one(("imu", "joint_states", "handrail_left", "handrail_right",

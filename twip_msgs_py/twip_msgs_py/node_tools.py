@@ -64,13 +64,18 @@ class ParamSpec:
             return f"expected {t.__name__}, got {type(value).__name__} {value!r}"
         if t is float and not math.isfinite(value):
             return f"{value!r} is not finite"
-        if self.lo is not None and value < self.lo:
-            return f"{value!r} is below the minimum {self.lo}"
-        if self.hi is not None and value > self.hi:
-            return f"{value!r} is above the maximum {self.hi}"
+        if (self.lo is not None and value < self.lo) or (self.hi is not None and value > self.hi):
+            return f"{value!r} is outside {self.range_text()}"
         if self.choices is not None and value not in self.choices:
             return f"{value!r} is not one of {list(self.choices)}"
         return None
+
+    def range_text(self) -> str:
+        """The range as a reader writes it: (0, 45] for "> 0 and <= 45", [0, inf) unbounded."""
+        from twip_msgs_py.units import POSITIVE
+        lo = "(-inf" if self.lo is None else ("(0" if self.lo == POSITIVE else f"[{self.lo:g}")
+        hi = "inf)" if self.hi is None else f"{self.hi:g}]"
+        return f"{lo}, {hi}"
 
     def descriptor(self) -> ParameterDescriptor:
         d = ParameterDescriptor(name=self.name, type=_PTYPE[self.ptype],
@@ -106,7 +111,12 @@ def declare_params(node: Node, specs: Sequence[ParamSpec]) -> dict:
     specs = [_with_table_range(node.get_name(), s) for s in specs]
     by_name = {s.name: s for s in specs}
     values = {}
+    overrides = getattr(node, "_parameter_overrides", {})  # -p name:=value, parameter files
     for s in specs:
+        given = overrides.get(s.name)
+        reason = None if given is None else s.check(given.value)
+        if reason:  # said here in the range's own terms (rclpy's text prints 2.2e-308 for > 0)
+            raise ConfigError(f"{node.get_name()}: parameter {s.name!r}: {reason}")
         try:
             p = node.declare_parameter(s.name, s.default, s.descriptor())
         except (InvalidParameterTypeException, InvalidParameterValueException,
