@@ -60,8 +60,10 @@ def test_stamp_join_pairs_by_stamp_not_arrival_order():
 def test_param_spec_checks_type_range_and_choices():
     s = ParamSpec("deadline", 0.02, "s", lo=1e-4, hi=10.0)
     assert s.check(0.5) is None and s.check(1) is None
-    assert "below the minimum" in s.check(0.0)
-    assert "above the maximum" in s.check(11.0)
+    assert s.check(0.0) == "0.0 is outside [0.0001, 10]"
+    assert s.check(11.0) == "11.0 is outside [0.0001, 10]"
+    from twip_msgs_py.units import POSITIVE
+    assert ParamSpec("x", 1.0, "", lo=POSITIVE).check(0.0) == "0.0 is outside (0, inf)"
     assert "not finite" in s.check(float("nan"))
     assert "expected float, got str" in s.check("x")
     c = ParamSpec("mode", "lockstep", "", choices=("lockstep", "realtime"))
@@ -120,7 +122,7 @@ def test_config_nodes_yaml_declares_only_parameters_the_nodes_know():
 
 @pytest.mark.parametrize("override,needle", [
     ("motor_voltage_limit_v:=-1.0", "motor_voltage_limit_v"),
-    ("deadline:=0.0", "parameter 'deadline': Invalid parameter value (0.0)"),
+    ("deadline:=0.0", "parameter 'deadline': 0.0 is outside [0.0001, 10]"),
     ("motor_voltage_limit_v:=fast", "motor_voltage_limit_v"),
     ("auto_arm:=true", "auto_arm=true (voltage before the supervisor engages) is for simulation"),
 ])
