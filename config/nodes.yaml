@@ -42,4 +42,5 @@ cascade:
   ros__parameters:
     encoder_timeout_s: 0.05  # wall s: an IMU sample whose wheel angles are not in by then runs
                              # with the speed carried on by the pitch (stale encoders:
-                             # controlled stop)
+                             # controlled stop); later samples do not wait for them again
+                             # until a wheel sample comes

@@ -34,7 +34,7 @@ ENGAGED = "armed -> balancing"  # the supervisor's log line: sample 5 (0.125 s) 
 
 
 def _run(tmp_path, scenario, duration, faults=(), record=False, over=None, every=None,
-         engaged=None, mark=ENGAGED):
+         engaged=None, mark=ENGAGED, mode="lockstep"):
     logs = []
 
     def log(line):
@@ -47,7 +47,7 @@ def _run(tmp_path, scenario, duration, faults=(), record=False, over=None, every
         node_over.setdefault(n, {}).update(o)
     died = None
     try:
-        res = L.run_graph(scenario, "lockstep", seed=0, run_dir=tmp_path, record_bag=record,
+        res = L.run_graph(scenario, mode, seed=0, run_dir=tmp_path, record_bag=record,
                           duration_s=duration, log=log, node_overrides=node_over,
                           every=every)
         bag = res.bag
@@ -475,3 +475,25 @@ def test_twip_launch_backend_emulated_runs_the_serial_path_with_the_supervisor(t
     assert np.all(rec["cmd_fresh"] == 1.0)  # every command came through the emulated MCU
     topics = _bag(run / "bag")
     assert len(topics[contract.topic("safety_state").name]) >= len(rec["t"]) - 2
+
+
+@pytest.mark.parametrize("target", ["encoders", "handrail"])
+def test_a_sensor_lost_while_walking_in_realtime_is_a_controlled_stop_not_a_fall(tmp_path,
+                                                                                target):
+    """Realtime, as on the robot: the encoders (or the force sensors) go silent at 5 s. The
+    stages that waited their input timeout (50-60 ms, beyond the 25 ms period) for the missing
+    input in every sample made every command miss its deadline, and the robot fell within
+    0.65 s (measured before StampJoin.skip_absent: fallen at 5.65 s). Now only the samples of
+    the first timeout miss, and it stops while balancing."""
+    rec, info, trans, bag, died, _ = _run(
+        tmp_path, "walk_assist", 7.5, [{"kind": "dropout", "target": target, "t0": 5.0,
+                                        "t1": 60.0}], mode="realtime")
+    assert died is None, died
+    t, v = rec["t"], rec["v"]
+    assert float(np.interp(5.0, t, v)) > 0.3  # walking
+    assert not any(x[2] == "fallen" for x in trans), trans
+    assert _balanced(rec)
+    late = ~rec["cmd_fresh"][t >= 5.5].astype(bool)  # after the first timeout (3 measured)
+    assert np.sum(late) <= 4, np.flatnonzero(late)
+    assert np.max(np.abs(v[t >= 7.0])) < 0.5 * float(np.interp(5.0, t, v))  # stopping
+    assert np.max(np.abs(rec["v_left"][t >= 6.0])) > 0  # motors on: balancing

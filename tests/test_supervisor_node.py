@@ -249,7 +249,11 @@ def test_fall_turns_motors_off_latched_until_reset_with_rearm_hysteresis(op):
     op.pitch_deg = 2.0
     states = [x["state"] for x in op.run(5)]
     assert states == ["armed"] * 4 + ["balancing"], states
-    assert int(op.diag["safety_supervisor"]["steps.late"]) >= 5
+    # the samples without an IMU (this module's earlier tests): the first decided late, those
+    # after it at once without waiting for the IMU that stopped (StampJoin.skip_absent)
+    d = op.diag["safety_supervisor"]
+    assert int(d["steps.late"]) >= 1 and int(d["steps.late"]) + int(d["steps.without_absent"]) \
+        >= 5, d
 
 
 def test_a_message_stamped_ahead_is_refused_and_skips_no_sample(op):

@@ -9,6 +9,16 @@ A stage that must not wait forever for an input that never comes passes the wall
 inputs that start a sample's clock (``add(..., now=)``, or ``touch`` for a sign of the sample that
 is not one of its inputs); ``overdue`` then names the oldest sample whose clock ran past a
 timeout, and ``complete`` fires it with what it has.
+
+``skip_absent``: an input that a forced sample lacked is *absent*, and the samples after it fire
+as soon as their other inputs are in (the absent one as None, counted in ``forced``), until a
+message of it arrives again. Why: waiting the timeout again in every sample delays every output
+by the timeout; in realtime that is beyond the control period (50-60 ms at 25 ms), every
+command missed its deadline and the robot fell within 0.65 s of losing its encoders or force
+sensors while walking, where the stop should have been controlled (measured 2026-12-22; the
+lockstep graph, which waits for the late commands, hid it). The first message of an input
+coming back may arrive after its sample fired without it: that sample is computed without it
+once more (the message is counted late), the next one waits for it again.
 """
 from __future__ import annotations
 
@@ -18,8 +28,10 @@ from typing import Iterable, Optional
 class StampJoin:
     """Collect one value per input key for each stamp; ``add`` returns the complete set once."""
 
-    def __init__(self, keys: Iterable[str], max_pending: int = 8):
+    def __init__(self, keys: Iterable[str], max_pending: int = 8, skip_absent: bool = False):
         self.keys = tuple(keys)
+        self.skip_absent = bool(skip_absent)
+        self.absent: set = set()  # inputs a forced sample lacked, not seen since (skip_absent)
         if not self.keys or len(set(self.keys)) != len(self.keys):
             raise ValueError(f"StampJoin keys must be distinct and non-empty: {self.keys!r}")
         self.max_pending = int(max_pending)
@@ -55,6 +67,7 @@ class StampJoin:
         ``now`` (wall s): this input starts the sample's clock for ``overdue``."""
         if key not in self.keys:
             raise KeyError(f"StampJoin: unknown input {key!r}; inputs: {self.keys!r}")
+        self.absent.discard(key)  # it is back: the next samples wait for it again
         if self._is_late(stamp_ns):
             self.late += 1
             return None
@@ -62,21 +75,33 @@ class StampJoin:
         if key in slot:
             self.duplicates += 1
         slot[key] = value
-        if len(slot) < len(self.keys):
+        return self._fire_if_complete(stamp_ns, slot)
+
+    def _fire_if_complete(self, stamp_ns: int, slot: dict) -> Optional[dict]:
+        missing = [k for k in self.keys if k not in slot]
+        if any(k not in self.absent for k in missing):
             self._trim()
             return None
         self._drop(stamp_ns)
         self.discard_before(stamp_ns)
         self.last_fired = stamp_ns
         self.fired += 1
+        if missing:  # only absent inputs missing (skip_absent)
+            self.forced += 1
+            slot.update({k: None for k in missing})
         return slot
 
-    def touch(self, stamp_ns: int, now: float) -> None:
+    def touch(self, stamp_ns: int, now: float) -> Optional[dict]:
         """A sign that sample ``stamp_ns`` exists that is not one of its inputs (e.g. another
-        stage's output of that stamp): starts its clock; ignored once the stamp has fired."""
-        if not self._is_late(stamp_ns):
-            self._slot(stamp_ns, now)
-            self._trim()
+        stage's output of that stamp): starts its clock; ignored once the stamp has fired.
+        Returns the sample (every input None) when all its inputs are absent (skip_absent)."""
+        if self._is_late(stamp_ns):
+            return None
+        slot = self._slot(stamp_ns, now)
+        if self.skip_absent and self.absent.issuperset(self.keys):
+            return self._fire_if_complete(stamp_ns, slot)
+        self._trim()
+        return None
 
     def overdue(self, now: float, timeout: float,
                 since: float = float("-inf")) -> Optional[int]:
@@ -93,6 +118,9 @@ class StampJoin:
         input of that sample never came); None if it already fired. Counted in ``forced``."""
         if self._is_late(stamp_ns):
             return None
+        had = self._pending.get(stamp_ns)
+        if self.skip_absent and had is not None:  # a sample that began (an input, or a sign
+            self.absent.update(k for k in self.keys if k not in had)  # of it): the rest absent
         slot = {k: fill for k in self.keys}
         slot.update(self._drop(stamp_ns))
         self.discard_before(stamp_ns)

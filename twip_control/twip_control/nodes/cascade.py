@@ -29,7 +29,8 @@ from twip_msgs_py.node_tools import (ParamSpec, ShellNode, Stage, build_core, de
 SPECS = [  # the shell's own parameters (config/nodes.yaml); the core's come from control.yaml
     ParamSpec("encoder_timeout_s", 0.05, "wall s: an IMU sample whose wheel angles are not in "
               "by then runs with the speed carried on by the pitch (stale encoders: controlled "
-              "stop)", lo=1e-3, hi=60.0)]
+              "stop); the samples after it do not wait until a wheel sample comes again",
+              lo=1e-3, hi=60.0)]
 
 
 class Cascade(ShellNode):
@@ -42,7 +43,8 @@ class Cascade(ShellNode):
         self.pub_odom = self.publisher("odom")
         self.pub_state = self.publisher("cascade_state", required=False)
         self.pub_v = self.publisher("balance_voltage")
-        self.sensors = StampJoin(("imu", "joint_states"))
+        # wheels that stopped are not waited for again in every sample (StampJoin.skip_absent)
+        self.sensors = StampJoin(("imu", "joint_states"), skip_absent=True)
         self.phase2 = StampJoin(("odom", "intent"))
         self.stage = Stage(self)
         self.subscribe("imu", cv.imu_from_msg, lambda s: self._sensor("imu", s))
@@ -64,7 +66,10 @@ class Cascade(ShellNode):
                                now=time.monotonic() if key == "imu" else None)
         if got is None:
             return
-        self._phase1(got["imu"], got["joint_states"])
+        if got["joint_states"] is None:  # the wheels stopped (skip_absent): not waited for
+            self._without_wheels(got["imu"])
+        else:
+            self._phase1(got["imu"], got["joint_states"])
 
     def _on_wall_tick(self):
         """An IMU sample without its wheel angles after encoder_timeout_s: carry on without."""
@@ -72,11 +77,17 @@ class Cascade(ShellNode):
                                  since=self.resumed_at)
         if k is None:
             return
+        if self.core.odom.state is None:  # no wheel sample yet: nothing to carry on from (and
+            self.sensors.discard_before(k + 1)  # the wheels are not taken for stopped)
+            return
+        self._without_wheels(self.sensors.complete(k, None)["imu"])
+
+    def _without_wheels(self, imu):
+        """A sample whose wheel angles did not come (by the timeout, or known stale)."""
         if self.core.odom.state is None:  # no wheel sample yet: nothing to carry on from
-            self.sensors.discard_before(k + 1)
             return
         self.count("wheels.missing")
-        self._phase1(self.sensors.complete(k, None)["imu"], None)
+        self._phase1(imu, None)
 
     def _phase1(self, imu, js):
         a = attitude_from_wire(imu.orientation, imu.angular_velocity)

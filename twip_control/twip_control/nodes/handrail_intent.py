@@ -59,7 +59,8 @@ class HandrailIntent(ShellNode):
                                       max(1, round(self.one_sided_s / self.dt)))
         self.count("grip.one_sided_events", 0)
         self.pub = self.publisher("intent")
-        self.join = StampJoin(("left", "right"))
+        # grips that stopped are not waited for again in every sample (StampJoin.skip_absent)
+        self.join = StampJoin(("left", "right"), skip_absent=True)
         self.odoms: dict = {}  # stamp -> OdomSample, the last few
         self.waiting = None  # (stamp, forces) of a go-to sample waiting for its odometry
         self.goals: list = []
@@ -86,7 +87,10 @@ class HandrailIntent(ShellNode):
         stamp = self.join.overdue(time.monotonic(), self.force_timeout, since=self.resumed_at)
         if stamp is None:
             return
-        got = self.join.complete(stamp, None)
+        self._fire_stale(stamp, self.join.complete(stamp, None))
+
+    def _fire_stale(self, stamp, got):
+        """A sample with a grip missing (its timeout, or a grip known to have stopped)."""
         self.count("forces.stale")
         for side in ("left", "right"):
             if got[side] is None:
@@ -104,7 +108,10 @@ class HandrailIntent(ShellNode):
         got = self.join.add(key, stamp, value, now=time.monotonic())
         if got is None:
             return
-        self._fire(stamp, got)
+        if got["left"] is None or got["right"] is None:  # a grip that stopped: not waited for
+            self._fire_stale(stamp, got)
+        else:
+            self._fire(stamp, got)
 
     def _fire(self, stamp, got):
         while self.goals and self.goals[0][0] <= stamp:
@@ -121,10 +128,14 @@ class HandrailIntent(ShellNode):
             self.waiting = (stamp, got)
 
     def _odom(self, od: cv.OdomSample):
-        self.join.touch(od.stamp_ns, time.monotonic())  # the sample exists: its clock runs
         self.odoms[od.stamp_ns] = od
         if len(self.odoms) > 16:
             del self.odoms[min(self.odoms)]
+        # the sample exists: its clock runs (and with both grips stopped, it fires now)
+        got = self.join.touch(od.stamp_ns, time.monotonic())
+        if got is not None:
+            self._fire_stale(od.stamp_ns, got)
+            return
         if self.waiting is not None and self.waiting[0] == od.stamp_ns:
             stamp, got = self.waiting
             self.waiting = None

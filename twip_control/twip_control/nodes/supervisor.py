@@ -133,7 +133,9 @@ class SafetySupervisorNode(ShellNode):
         build_core(NAME, check_walk_limits_cover_intent, self.stage.limiter.p,
                    load_control_config()["handrail_intent"]["intent"])
         self.keys = SENSORS + (("intent",) if self.p["pair_intent"] else ())
-        self.join = StampJoin(self.keys)
+        # an input that stopped is not waited for again in every sample (skip_absent): the
+        # mixer pairs this decision, so a wait here delays every motor command
+        self.join = StampJoin(self.keys, skip_absent=True)
         self.latest: dict = {}  # key -> (stamp_ns, value)
         self.last_stepped = -1
         self.estop_topic = False
@@ -182,6 +184,7 @@ class SafetySupervisorNode(ShellNode):
         self.count("steps.paired", 0)
         self.count("steps.late", 0)
         self.count("steps.timeout", 0)
+        self.count("steps.without_absent", 0)
         self.timeout_timer(self.p["input_timeout_s"], self._on_wall_tick)
 
     def _on_wall_tick(self) -> None:
@@ -190,7 +193,7 @@ class SafetySupervisorNode(ShellNode):
                                   since=self.resumed_at)
         if stamp is not None:
             self.count("steps.timeout")
-            self.join.discard_before(stamp + 1)
+            self.join.complete(stamp)  # what it lacked is absent: not waited for again
             self._step(stamp)
 
     # ------------------------------------------------------------------ inputs
@@ -216,8 +219,10 @@ class SafetySupervisorNode(ShellNode):
         if key not in self.keys or stamp_ns <= self.last_stepped:
             return
         self._decide_late(stamp_ns)  # an input of sample k: time has reached t_k
-        if self.join.add(key, stamp_ns, value, now=time.monotonic()) is not None:
-            self.count("steps.paired")
+        got = self.join.add(key, stamp_ns, value, now=time.monotonic())
+        if got is not None:
+            # complete, or complete but for inputs that stopped (decided by their ages)
+            self.count("steps.paired" if None not in got.values() else "steps.without_absent")
             self._step(stamp_ns)
 
     def _decide_late(self, now: int) -> None:
@@ -232,7 +237,7 @@ class SafetySupervisorNode(ShellNode):
         due = (now // self.period_ns - self.p["late_periods"]) * self.period_ns
         if due > self.last_stepped and due >= 0:
             self.count("steps.late")
-            self.join.discard_before(due + 1)
+            self.join.complete(due)  # what it lacked is absent: not waited for again
             self._step(due)
 
     def _on_estop(self, asserted: bool) -> None:
