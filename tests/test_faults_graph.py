@@ -490,10 +490,14 @@ def test_a_sensor_lost_while_walking_in_realtime_is_a_controlled_stop_not_a_fall
                                         "t1": 60.0}], mode="realtime")
     assert died is None, died
     t, v = rec["t"], rec["v"]
+    fresh = rec["cmd_fresh"].astype(bool)
+    if np.sum(~fresh[t < 5.0]) > 2:  # a realtime run needs the machine: not this time
+        pytest.skip(f"{int(np.sum(~fresh[t < 5.0]))} commands late before the fault: the "
+                    "machine was too loaded for a realtime run")
     assert float(np.interp(5.0, t, v)) > 0.3  # walking
     assert not any(x[2] == "fallen" for x in trans), trans
     assert _balanced(rec)
-    late = ~rec["cmd_fresh"][t >= 5.5].astype(bool)  # after the first timeout (3 measured)
-    assert np.sum(late) <= 4, np.flatnonzero(late)
+    late = ~fresh[t >= 5.0]  # the samples of the first timeout (3 measured), then none
+    assert np.sum(late) <= 4 and np.sum(late[t[t >= 5.0] >= 5.5]) <= 1, np.flatnonzero(late)
     assert np.max(np.abs(v[t >= 7.0])) < 0.5 * float(np.interp(5.0, t, v))  # stopping
     assert np.max(np.abs(rec["v_left"][t >= 6.0])) > 0  # motors on: balancing

@@ -60,6 +60,16 @@ def test_stamp_join_skip_absent_does_not_wait_again_for_an_input_that_stopped():
         assert j.complete(11, None) == {"a": "a11", "b": None} and j.absent == {"b"}
         j.absent.add("a")  # both absent: only a sign of the sample can fire it
         assert j.touch(12, 11.6) == {"a": None, "b": None}
+    # a sample waiting (all but b in) when b becomes absent fires at once (take_ready), not
+    # dropped by the next one; saw() takes an input back that came for a decided sample
+    j = StampJoin(("a", "b"), skip_absent=True)
+    j.add("a", 1, "a1", now=1.0)
+    j.add("a", 2, "a2", now=1.02)
+    assert j.complete(1, None) == {"a": "a1", "b": None} and j.absent == {"b"}
+    assert j.take_ready() == [(2, {"a": "a2", "b": None})] and j.dropped == 0
+    assert j.take_ready() == []
+    j.saw("b")
+    assert j.absent == set() and j.add("a", 3, "a3") is None
 
 
 def test_stamp_join_timeout_restarts_after_a_stall_of_the_stage():

@@ -84,4 +84,6 @@ def test_the_cascade_does_not_wind_up_while_the_motors_get_zero_volts():
     assert len(set(gated[2:])) == 1 and abs(gated[-1]) < 2.0, (gated[:5], gated[-5:], out)
     # applied, the same error winds up (4.49 V after 2.5 s measured, towards the 5 V limit)
     assert abs(applied[-1]) > 4.0 and abs(applied[-1]) > abs(gated[-1]) + 2.0, applied[-5:]
-    assert int(diag["cascade"]["loops.held"]) < 101  # not counted once the voltage came
+    # samples 1-99 held (each sees the previous sample's 0 V command; sample 0 saw none, 100
+    # sees sample 99's applied one), none after
+    assert int(diag["cascade"]["loops.held"]) == 99, diag["cascade"]

@@ -67,7 +67,7 @@ class StampJoin:
         ``now`` (wall s): this input starts the sample's clock for ``overdue``."""
         if key not in self.keys:
             raise KeyError(f"StampJoin: unknown input {key!r}; inputs: {self.keys!r}")
-        self.absent.discard(key)  # it is back: the next samples wait for it again
+        self.saw(key)
         if self._is_late(stamp_ns):
             self.late += 1
             return None
@@ -76,6 +76,23 @@ class StampJoin:
             self.duplicates += 1
         slot[key] = value
         return self._fire_if_complete(stamp_ns, slot)
+
+    def saw(self, key: str) -> None:
+        """A message of ``key`` arrived (also one a stage refuses before ``add``, e.g. for a
+        sample it already decided): it is back, the next samples wait for it again."""
+        self.absent.discard(key)
+
+    def take_ready(self) -> list:
+        """[(stamp, {key: value})] of the waiting samples that an input newly absent completes
+        (call after ``complete``), oldest first; each fires as ``add`` would fire it."""
+        out = []
+        for stamp in sorted(self._pending):
+            if stamp in self._pending and all(k in self._pending[stamp] or k in self.absent
+                                              for k in self.keys):
+                got = self._fire_if_complete(stamp, self._pending[stamp])
+                if got is not None:
+                    out.append((stamp, got))
+        return out
 
     def _fire_if_complete(self, stamp_ns: int, slot: dict) -> Optional[dict]:
         missing = [k for k in self.keys if k not in slot]

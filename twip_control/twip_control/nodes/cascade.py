@@ -81,6 +81,8 @@ class Cascade(ShellNode):
             self.sensors.discard_before(k + 1)  # the wheels are not taken for stopped)
             return
         self._without_wheels(self.sensors.complete(k, None)["imu"])
+        for _, got in self.sensors.take_ready():  # waiting with only the wheels missing
+            self._without_wheels(got["imu"])
 
     def _without_wheels(self, imu):
         """A sample whose wheel angles did not come (by the timeout, or known stale)."""

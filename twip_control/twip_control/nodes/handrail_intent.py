@@ -88,6 +88,8 @@ class HandrailIntent(ShellNode):
         if stamp is None:
             return
         self._fire_stale(stamp, self.join.complete(stamp, None))
+        for s, got in self.join.take_ready():  # waiting with only the absent grips missing
+            self._fire_stale(s, got)
 
     def _fire_stale(self, stamp, got):
         """A sample with a grip missing (its timeout, or a grip known to have stopped)."""

@@ -195,6 +195,7 @@ class SafetySupervisorNode(ShellNode):
             self.count("steps.timeout")
             self.join.complete(stamp)  # what it lacked is absent: not waited for again
             self._step(stamp)
+            self._step_ready()
 
     # ------------------------------------------------------------------ inputs
     def _newest(self, key: str, stamp_ns: int, value) -> None:
@@ -216,7 +217,10 @@ class SafetySupervisorNode(ShellNode):
         self.mark_started()
         self._last_input_wall = time.monotonic()
         self._newest(key, stamp_ns, value)
-        if key not in self.keys or stamp_ns <= self.last_stepped:
+        if key not in self.keys:
+            return
+        if stamp_ns <= self.last_stepped:  # its sample was decided without it: it is back
+            self.join.saw(key)
             return
         self._decide_late(stamp_ns)  # an input of sample k: time has reached t_k
         got = self.join.add(key, stamp_ns, value, now=time.monotonic())
@@ -239,6 +243,13 @@ class SafetySupervisorNode(ShellNode):
             self.count("steps.late")
             self.join.complete(due)  # what it lacked is absent: not waited for again
             self._step(due)
+            self._step_ready()
+
+    def _step_ready(self) -> None:
+        """The waiting samples that are complete but for an input now known absent."""
+        for stamp, _ in self.join.take_ready():
+            self.count("steps.without_absent")
+            self._step(stamp)
 
     def _on_estop(self, asserted: bool) -> None:
         if asserted != self.estop_topic:
