@@ -196,3 +196,33 @@ def test_a_bag_in_recording_is_never_rewritten(tmp_path):
         counts = {c.topic: c.msgcount for c in r.connections}
     n = counts[contract.topic("hands_left").name]  # reliable: all but a discovery-late start
     assert 297 <= n <= 300
+
+
+def test_a_reader_stopped_by_sigterm_leaves_no_recovered_copy(complete_bag, tmp_path):
+    """`twip replay` of a footer-less bag reads a recovered copy in the temp folder; SIGTERM
+    (timeout, systemd) must end it with its cleanups, as Ctrl-C does: no copy left behind."""
+    import signal
+    import time
+    work = tmp_path / "cut"
+    shutil.copytree(complete_bag, work)
+    path = reindex.mcap_path(work)
+    with open(path, "r+b") as f:
+        f.truncate(int(path.stat().st_size * 0.6))
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc = subprocess.Popen([PY, "-m", "twip_bringup.cli", "replay", str(work), "--rate", "0.05"],
+                            env={**os.environ, "TMPDIR": str(tmp)}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.monotonic()
+        while not any(tmp.iterdir()):  # the copy is being read
+            assert proc.poll() is None and time.monotonic() - t0 < 30, proc.communicate()
+            time.sleep(0.05)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert list(tmp.iterdir()) == [], list(tmp.iterdir())

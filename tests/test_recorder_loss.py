@@ -35,14 +35,14 @@ def test_loss_counter_counts_gaps_of_one_publisher_only():
     assert (c.seq_gaps, c.lost, c.received) == (2, 2, 3)
     assert c.note(2, 1) == ()  # a restarted publisher starts again from 1
     assert c.note(4, 1) == (3, 3)
-    # two publishers: their numbers interleave, nothing can be attributed
-    assert c.note(100, 2) == () and c.note(7, 2) == () and c.note(101, 2) == ()
-    assert c.note(50, 1) == ()  # back to one: counting restarts from its next number
-    assert c.note(52, 1) == (51, 51)
     c.restart()  # the matched publishers changed
-    assert c.note(90, 1) == ()
+    assert c.note(90, 1) == () and c.note(92, 1) == (91, 91)
     assert c.note(0, 1) == () and c.note(None, 1) == ()  # no sequence number: not counted
-    assert c.seq_gaps == 4 and c.received == 13
+    # two publishers: their numbers interleave, nothing can be attributed -- for good: when
+    # the count reads 1 again an exited publisher's last messages may still be queued
+    assert c.note(100, 2) == () and c.note(7, 2) == () and c.note(101, 2) == ()
+    assert c.note(50, 1) == () and c.note(63, 1) == () and c.note(52, 1) == ()
+    assert c.seq_gaps == 4 and c.received == 15 and c.shared
     c.dds_lost = 9
     assert c.lost == 9  # the larger of the two lower bounds
 

@@ -35,6 +35,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stdout_closed() -> bool:
+    """Whether stdout is a pipe whose reader has gone (poll reports an error on it)."""
+    import select
+    try:
+        p = select.poll()
+        p.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in p.poll(0))
+    except (OSError, ValueError):
+        return False
+
+
 def main(argv=None) -> int:
     """Parse, create the missing output folders, run; the exit status follows
     twip_bringup.cli_types (2: input refused, 1: runtime failure, 130: interrupted)."""
@@ -43,13 +54,22 @@ def main(argv=None) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     args = build_parser().parse_args(argv)
     prog = f"twip {args.command}"
+    import signal
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        # SIGTERM (timeout, systemd, kill) ends a command as Ctrl-C does: its cleanups run (a
+        # recovered copy of a truncated bag in the temp folder was left behind otherwise)
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         cli_types.prepare_outputs(args, prog)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
-    except BrokenPipeError:  # `twip topics | head`: the reader has what it wanted
-        # Python flushes stdout again at exit; point it at /dev/null so that is quiet too
+    except BrokenPipeError as e:
+        if not _stdout_closed():  # a pipe of the work itself (a socket, a child): a failure
+            print(f"{prog}: failed: {e} (TWIP_DEBUG=1 shows the traceback)", file=sys.stderr)
+            return 1
+        # `twip topics | head`: the reader has what it wanted. Python flushes stdout again
+        # at exit; point it at /dev/null so that is quiet too
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except cli_types.UsageError as e:  # says all there is to say: no traceback hint

@@ -156,9 +156,13 @@ class LossCounter:
     """Messages of one topic the recorder never got, from the publisher's sequence numbers.
 
     rclpy's message info has the publisher's sequence number (Fast DDS: the writer's) but not
-    which publisher sent it, so gaps are counted only while the topic has exactly one matched
-    publisher (``note``'s ``publishers``); with several, their numbers interleave and a gap
-    cannot be told from another publisher's message, and the counter restarts when one is back.
+    which publisher sent it, so gaps are counted only on a topic that has had one matched
+    publisher (``note``'s ``publishers``) all along; once it has had several, their numbers
+    interleave and a gap cannot be told from another publisher's message, for good: when the
+    count reads 1 again (the others exited) their last messages may still be queued, and 52
+    false losses of /diagnostics were reported at the end of a run that lost none (a
+    reviewer's decode of every publisher's sequence numbers). Such a topic is counted by the
+    DDS event alone.
     A number not above the last one is a new or restarted publisher. What was lost before the
     first message received from a publisher is not counted (a volatile subscription that joins
     late is not meant to get it). ``dds_lost`` adds what the DDS message_lost event reports; the
@@ -169,6 +173,7 @@ class LossCounter:
         self.received = 0
         self.seq_gaps = 0
         self.dds_lost = 0
+        self.shared = False  # the topic has had more than one publisher: no gap counting
         self._last: Optional[int] = None
 
     @property
@@ -183,7 +188,8 @@ class LossCounter:
         """Count one received message; returns the missing range (first, last) it revealed,
         or () if none."""
         self.received += 1
-        if not seq or publishers != 1:
+        self.shared = self.shared or publishers > 1
+        if not seq or publishers != 1 or self.shared:
             self._last = None
             return ()
         last, self._last = self._last, seq
