@@ -35,8 +35,9 @@ safety_supervisor:
         v_max_backward: 0.2        # m/s
         accel_max: 0.5             # m/s^2
         decel_max: 0.8             # m/s^2: 0.5 m/s -> 0 in 0.63 s, about 0.16 m
-        yaw_rate_max: 0.5236       # rad/s (30 deg/s, = handrail_intent max_turn_rate_dps; the
-                                   # supervisor refuses limits below the intent's)
+        yaw_rate_max: 1.0472       # rad/s (60 deg/s: the go-to planner's max_turn_rate_dps; the
+                                   # walk mode turns at most 30; the supervisor refuses limits
+                                   # below the intent's, both modes)
         yaw_accel_max: 1.5         # rad/s^2
 # The mixer's side of the safety chain (twip_control/nodes/mixer.py; docs/safety.md): defaults
 # of its parameters (a --params-file value overrides them). `twip launch` scenarios set

@@ -106,6 +106,9 @@ def test_param_spec_checks_type_range_and_choices():
     assert s.check(11.0) == "11.0 is outside [0.0001, 10]"
     from twip_msgs_py.units import POSITIVE
     assert ParamSpec("x", 1.0, "", lo=POSITIVE).check(0.0) == "0.0 is outside (0, inf)"
+    from twip_msgs_py.units import below  # an open upper bound reads as one: (0, 90)
+    assert ParamSpec("x", 1.0, "", lo=POSITIVE, hi=below(90.0)).check(90.0) == \
+        "90.0 is outside (0, 90)"
     assert "not finite" in s.check(float("nan"))
     assert "expected float, got str" in s.check("x")
     c = ParamSpec("mode", "lockstep", "", choices=("lockstep", "realtime"))

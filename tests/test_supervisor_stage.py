@@ -107,12 +107,16 @@ def test_supervisor_walk_limits_must_cover_the_intents():
     from twip_control.safety.stage import check_walk_limits_cover_intent
     intent = load_control_config()["handrail_intent"]["intent"]
     ok = dict(v_max_forward=0.5, v_max_backward=0.2, accel_max=0.5, decel_max=0.8,
-              yaw_rate_max=0.5236, yaw_accel_max=1.5)
+              yaw_rate_max=1.0472, yaw_accel_max=1.5)
     check_walk_limits_cover_intent(WalkLimitParams(**ok), intent)  # the shipped values
     with pytest.raises(ParamError, match="v_max_forward=0.4 .*walk_speed_limit_mps"):
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "v_max_forward": 0.4}), intent)
     with pytest.raises(ParamError, match="yaw_rate_max=0.5 .*max_turn_rate_dps"):
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "yaw_rate_max": 0.5}), intent)
+    # the go-to planner turns at up to 60 deg/s: a 30 deg/s limit would clip its stop ramp
+    with pytest.raises(ParamError, match=r"yaw_rate_max=0.5236 .*goto.max_turn_rate_dps"):
+        check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "yaw_rate_max": 0.5236}),
+                                       intent)
     with pytest.raises(ParamError, match="v_max_backward=0.1 .*walk_backward_limit_mps"):
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "v_max_backward": 0.1}), intent)
     assert intent["walk_decel_mps2"] == 0.8  # config/control.yaml

@@ -74,7 +74,12 @@ class ParamSpec:
         """The range as a reader writes it: (0, 45] for "> 0 and <= 45", [0, inf) unbounded."""
         from twip_msgs_py.units import POSITIVE
         lo = "(-inf" if self.lo is None else ("(0" if self.lo == POSITIVE else f"[{self.lo:g}")
-        hi = "inf)" if self.hi is None else f"{self.hi:g}]"
+        if self.hi is None:
+            hi = "inf)"
+        else:  # an open bound is stored as the float just below it (units.below)
+            up = math.nextafter(self.hi, math.inf)
+            hi = f"{up:g})" if float(f"{up:g}") == up and float(f"{self.hi:g}") != self.hi \
+                else f"{self.hi:g}]"
         return f"{lo}, {hi}"
 
     def descriptor(self) -> ParameterDescriptor:

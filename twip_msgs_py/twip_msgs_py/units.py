@@ -130,6 +130,9 @@ NAME_RANGES = {
     "devices.fsr.exponent": (POSITIVE, None), "devices.fsr.min_counts": (0.0, None),
     # serial backends (twip_drivers/serial/factory.py; declared by twip_drivers.nodes._bridge)
     "serial.baudrate": (1, None), "serial.retries": (0, None), "serial.max_timeouts": (1, None),
+    # serial/factory.py: > 0 (the reopen and configure-retry intervals may be 0)
+    "serial.response_timeout_s": _pos(60.0), "serial.read_budget_s": _pos(60.0),
+    "serial.max_silence_s": _pos(60.0),
     "serial.pitch_sign": (-1, 1), "serial.yaw_sign": (-1, 1),  # and one of NAME_CHOICES
     **_design(), **_intent(), **_safety(),
 }

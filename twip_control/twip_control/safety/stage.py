@@ -99,7 +99,13 @@ def check_walk_limits_cover_intent(limits: WalkLimitParams, intent: Mapping[str,
              ("yaw_rate_max", limits.yaw_rate_max, "max_turn_rate_dps",
               math.radians(float(intent["max_turn_rate_dps"]))),
              ("decel_max", limits.decel_max, "walk_decel_mps2",
-              float(intent["walk_decel_mps2"])))
+              float(intent["walk_decel_mps2"])),
+             # go-to mode: its commands are followed in balancing/holding too (a stop ramps
+             # down from the limiter's copy of them, which its limits must not clip)
+             ("v_max_forward", limits.v_max_forward, "goto.max_speed_mps",
+              float(intent["goto"]["max_speed_mps"])),
+             ("yaw_rate_max", limits.yaw_rate_max, "goto.max_turn_rate_dps",
+              math.radians(float(intent["goto"]["max_turn_rate_dps"]))))
     for mine, v, theirs, w in pairs:
         if v < w * (1.0 - 1e-9):
             raise ParamError(f"safety.walk_limits.{mine}={v!r} is below the intent's "
