@@ -129,8 +129,10 @@ def test_garbage_and_corrupted_frames_on_the_serial_lines_keep_the_robot_balance
     rec, info = L.load_record(tmp_path / "run.npz")
     n = round(DURATION / info["dt"]) + 1
     assert info["samples"] == n
-    # each corrupted frame cost its sample (never used), nothing else was lost for good
-    assert 3 <= info["missed_deadlines"] <= 6, info["missed_deadlines"]
+    # each corrupted frame cost its sample (never used), nothing else was lost for good: the
+    # samples at 1.0 and 1.025 s (measured; before StampJoin.skip_absent the stages waited
+    # their timeout again in the next sample too, and 1.05 s missed as well)
+    assert 2 <= info["missed_deadlines"] <= 6, info["missed_deadlines"]
     mcu, imu = logs["mcu_bridge"], logs["imu_bridge"]
     assert "crc_errors 3" in mcu or "crc_errors 4" in mcu, mcu
     assert "garbage_bytes 0" not in mcu and "garbage_bytes 0" not in imu, (mcu, imu)
