@@ -477,17 +477,16 @@ def test_twip_launch_backend_emulated_runs_the_serial_path_with_the_supervisor(t
     assert len(topics[contract.topic("safety_state").name]) >= len(rec["t"]) - 2
 
 
-@pytest.mark.parametrize("target", ["encoders", "handrail"])
-def test_a_sensor_lost_while_walking_in_realtime_is_a_controlled_stop_not_a_fall(tmp_path,
-                                                                                target):
-    """Realtime, as on the robot: the encoders (or the force sensors) go silent at 5 s. The
-    stages that waited their input timeout (50-60 ms, beyond the 25 ms period) for the missing
+def test_sensors_lost_while_walking_in_realtime_are_a_controlled_stop_not_a_fall(tmp_path):
+    """Realtime, as on the robot: the encoders and the force sensors go silent at 5 s. The
+    stages that waited their input timeout (50-60 ms, beyond the 25 ms period) for a missing
     input in every sample made every command miss its deadline, and the robot fell within
-    0.65 s (measured before StampJoin.skip_absent: fallen at 5.65 s). Now only the samples of
-    the first timeout miss, and it stops while balancing."""
+    0.65 s (measured before StampJoin.skip_absent, each fault alone: fallen at 5.625-5.65 s).
+    Now only the samples of the first timeout miss, and it stops while balancing."""
     rec, info, trans, bag, died, _ = _run(
         tmp_path, "walk_assist", 7.5, [{"kind": "dropout", "target": target, "t0": 5.0,
-                                        "t1": 60.0}], mode="realtime")
+                                        "t1": 60.0} for target in ("encoders", "handrail")],
+        mode="realtime")
     assert died is None, died
     t, v = rec["t"], rec["v"]
     fresh = rec["cmd_fresh"].astype(bool)
@@ -497,7 +496,9 @@ def test_a_sensor_lost_while_walking_in_realtime_is_a_controlled_stop_not_a_fall
     assert float(np.interp(5.0, t, v)) > 0.3  # walking
     assert not any(x[2] == "fallen" for x in trans), trans
     assert _balanced(rec)
-    late = ~fresh[t >= 5.0]  # the samples of the first timeout (3 measured), then none
-    assert np.sum(late) <= 4 and np.sum(late[t[t >= 5.0] >= 5.5]) <= 1, np.flatnonzero(late)
+    # the samples of the first timeouts (the cascade's, then the intent's in series: 5 measured;
+    # 3 for each fault alone), then none
+    late = ~fresh[t >= 5.0]
+    assert np.sum(late) <= 6 and np.sum(late[t[t >= 5.0] >= 5.5]) <= 1, np.flatnonzero(late)
     assert np.max(np.abs(v[t >= 7.0])) < 0.5 * float(np.interp(5.0, t, v))  # stopping
     assert np.max(np.abs(rec["v_left"][t >= 6.0])) > 0  # motors on: balancing

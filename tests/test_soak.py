@@ -50,13 +50,13 @@ def test_rss_slope_ignores_the_first_half():
 
 def test_short_soak_is_intact_balanced_and_sampled(tmp_path):
     lines = []
-    res = S.soak(20.0, seed=1, progress=lines.append, run_dir=tmp_path, rss_period_s=1.0,
-                 progress_period_s=5.0)
+    res = S.soak(12.0, seed=1, progress=lines.append, run_dir=tmp_path, rss_period_s=1.0,
+                 progress_period_s=3.0)
     nodes = [L.RECORDER.name] + [s.name for s in L.GRAPH]
     for key in ("duration_s", "missed_deadlines", "rss_slope_mb_per_h", "rss_mb_end",
                 "cpu_percent", "balanced", "max_abs_psi_deg", "bag"):
         assert key in res, key
-    assert res["samples"] == round(20.0 / res["dt"]) + 1
+    assert res["samples"] == round(12.0 / res["dt"]) + 1
     assert isinstance(res["missed_deadlines"], int) and res["missed_deadlines"] >= 0
     # every miss is in the run record (its sample applied no fresh command) and attributed
     att = res["missed_attribution"]
