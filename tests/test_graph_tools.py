@@ -31,45 +31,46 @@ def test_stamp_join_names_the_overdue_sample_and_completes_it():
 
 
 def test_stamp_join_skip_absent_does_not_wait_again_for_an_input_that_stopped():
-    """skip_absent: once a sample was forced without b, the next ones fire without waiting for
-    b (None, counted in forced) until a message of b arrives again; without it, each waits."""
+    """skip_absent: once two samples in a row were forced without b, the next ones fire without
+    waiting for b (None, counted in forced) until a message of b arrives again; after one
+    forced sample (a single lost message) the next still waits; without skip_absent, always."""
     for skip in (False, True):
         j = StampJoin(("a", "b"), skip_absent=skip)
         j.add("a", 1, "a1", now=10.0)
         assert j.complete(1, None) == {"a": "a1", "b": None}
-        got = j.add("a", 2, "a2", now=10.1)
+        assert j.add("a", 2, "a2", now=10.1) is None  # one miss: still waits for b
+        assert j.complete(2, None) == {"a": "a2", "b": None}
+        got = j.add("a", 3, "a3", now=10.2)
         if not skip:
-            assert got is None and j.pending == 1  # waits for b (a timeout) again
+            assert got is None and j.pending == 1 and j.absent == set()
             continue
-        assert got == {"a": "a2", "b": None} and j.forced == 2 and j.absent == {"b"}
-        assert j.add("b", 2, "b2") is None and j.late == 1  # b is back, after its sample
+        assert got == {"a": "a3", "b": None} and j.forced == 3 and j.absent == {"b"}
+        assert j.add("b", 3, "b3") is None and j.late == 1  # b is back, after its sample
         assert j.absent == set()
-        assert j.add("a", 3, "a3") is None  # waits for b again
-        assert j.add("b", 3, "b3") == {"a": "a3", "b": "b3"}
+        assert j.add("a", 4, "a4") is None  # waits for b again
+        assert j.add("b", 4, "b4") == {"a": "a4", "b": "b4"}
+        j.add("a", 5, "a5", now=11.0)
+        j.complete(5, None)
+        j.add("b", 6, "b6")  # back after one miss: the count starts again
+        j.add("a", 6, "a6")
+        j.add("a", 7, "a7", now=11.1)
+        j.complete(7, None)
+        assert j.absent == set()
         # every input absent: a sign of the sample (touch) fires it
-        j.add("a", 4, "a4", now=11.0)
-        j.complete(4, None)  # b absent
-        j.complete(5, None)  # no input of 5 came at all: nothing newly absent
-        assert j.absent == {"b"} and j.touch(6, 11.2) is None  # a is still awaited
-        assert j.add("a", 7, "a7") == {"a": "a7", "b": None} and j.dropped == 1  # 6 gave up
-        j.add("b", 8, "b8", now=11.3)
-        assert j.complete(8, None) == {"a": None, "b": "b8"} and j.absent == {"a"}
-        j.add("b", 9, "b9")  # a absent: fires
-        j.complete(10, None)
-        j.add("a", 11, "a11", now=11.5)  # a back; b now missing from a forced sample
-        assert j.complete(11, None) == {"a": "a11", "b": None} and j.absent == {"b"}
-        j.absent.add("a")  # both absent: only a sign of the sample can fire it
-        assert j.touch(12, 11.6) == {"a": None, "b": None}
+        j.absent.update(("a", "b"))
+        assert j.touch(9, 11.3) == {"a": None, "b": None}
     # a sample waiting (all but b in) when b becomes absent fires at once (take_ready), not
     # dropped by the next one; saw() takes an input back that came for a decided sample
     j = StampJoin(("a", "b"), skip_absent=True)
     j.add("a", 1, "a1", now=1.0)
-    j.add("a", 2, "a2", now=1.02)
-    assert j.complete(1, None) == {"a": "a1", "b": None} and j.absent == {"b"}
-    assert j.take_ready() == [(2, {"a": "a2", "b": None})] and j.dropped == 0
+    j.complete(1, None)
+    j.add("a", 2, "a2", now=1.01)
+    j.add("a", 3, "a3", now=1.02)
+    assert j.complete(2, None) == {"a": "a2", "b": None} and j.absent == {"b"}
+    assert j.take_ready() == [(3, {"a": "a3", "b": None})] and j.dropped == 0
     assert j.take_ready() == []
     j.saw("b")
-    assert j.absent == set() and j.add("a", 3, "a3") is None
+    assert j.absent == set() and j.add("a", 4, "a4") is None
 
 
 def test_stamp_join_timeout_restarts_after_a_stall_of_the_stage():

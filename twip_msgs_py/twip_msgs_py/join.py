@@ -10,9 +10,12 @@ inputs that start a sample's clock (``add(..., now=)``, or ``touch`` for a sign 
 is not one of its inputs); ``overdue`` then names the oldest sample whose clock ran past a
 timeout, and ``complete`` fires it with what it has.
 
-``skip_absent``: an input that a forced sample lacked is *absent*, and the samples after it fire
-as soon as their other inputs are in (the absent one as None, counted in ``forced``), until a
-message of it arrives again. Why: waiting the timeout again in every sample delays every output
+``skip_absent``: an input that ``ABSENT_AFTER`` (2) forced samples in a row lacked is *absent*,
+and the samples after them fire as soon as their other inputs are in (the absent one as None,
+counted in ``forced``), until a message of it arrives again. Two, not one: after a single lost
+message the input is usually back in the next sample, a little after the others, and firing
+without it then computed that sample on the bridge as well (on the emulated serial path the
+pitch strayed 2.2 deg from the undisturbed run, CI 2026-12-22). Why: waiting the timeout again in every sample delays every output
 by the timeout; in realtime that is beyond the control period (50-60 ms at 25 ms), every
 command missed its deadline and the robot fell within 0.65 s of losing its encoders or force
 sensors while walking, where the stop should have been controlled (measured 2026-12-22; the
@@ -24,6 +27,8 @@ from __future__ import annotations
 
 from typing import Iterable, Optional
 
+ABSENT_AFTER = 2  # forced samples in a row without an input before it counts as absent
+
 
 class StampJoin:
     """Collect one value per input key for each stamp; ``add`` returns the complete set once."""
@@ -31,7 +36,8 @@ class StampJoin:
     def __init__(self, keys: Iterable[str], max_pending: int = 8, skip_absent: bool = False):
         self.keys = tuple(keys)
         self.skip_absent = bool(skip_absent)
-        self.absent: set = set()  # inputs a forced sample lacked, not seen since (skip_absent)
+        self.absent: set = set()  # inputs ABSENT_AFTER forced samples lacked (skip_absent)
+        self._misses: dict = {}  # input -> forced samples in a row that lacked it
         if not self.keys or len(set(self.keys)) != len(self.keys):
             raise ValueError(f"StampJoin keys must be distinct and non-empty: {self.keys!r}")
         self.max_pending = int(max_pending)
@@ -81,6 +87,7 @@ class StampJoin:
         """A message of ``key`` arrived (also one a stage refuses before ``add``, e.g. for a
         sample it already decided): it is back, the next samples wait for it again."""
         self.absent.discard(key)
+        self._misses.pop(key, None)
 
     def take_ready(self) -> list:
         """[(stamp, {key: value})] of the waiting samples that an input newly absent completes
@@ -137,7 +144,11 @@ class StampJoin:
             return None
         had = self._pending.get(stamp_ns)
         if self.skip_absent and had is not None:  # a sample that began (an input, or a sign
-            self.absent.update(k for k in self.keys if k not in had)  # of it): the rest absent
+            for k in self.keys:  # of it): what it lacks was missed once more
+                if k not in had:
+                    self._misses[k] = self._misses.get(k, 0) + 1
+                    if self._misses[k] >= ABSENT_AFTER:
+                        self.absent.add(k)
         slot = {k: fill for k in self.keys}
         slot.update(self._drop(stamp_ns))
         self.discard_before(stamp_ns)
