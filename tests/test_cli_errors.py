@@ -5,15 +5,10 @@ import pathlib
 import pytest
 
 from twip_bringup.cli import main
+from cli_run import run_cli
 
 
-def _run(argv, capsys):
-    """(exit status, stderr) of `twip argv` in this process (argparse exits by SystemExit)."""
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:
-        rc = e.code
-    return rc, capsys.readouterr().err
+_run = run_cli
 
 
 BAD_VALUES = [

@@ -8,15 +8,10 @@ import pytest
 
 from twip_bringup import cli_types as T
 from twip_bringup import cmd_launch
-from twip_bringup.cli import main
+from cli_run import run_cli
 
 
-def _run(argv, capsys):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:
-        rc = e.code
-    return rc, capsys.readouterr().err
+_run = run_cli
 
 
 def _fake_run(d: pathlib.Path) -> list:
