@@ -45,6 +45,26 @@ def _recorded(bag, key):
     return [(bm.log_time, m) for bm, m in r.decoded([contract.topic(key).name])]
 
 
+def _timeline_error_ms(recv_ns, want_ns):
+    """Each message's receive time against the wanted timeline, in ms, after a late-match
+    burst and up to one constant offset (the median).
+
+    A subscriber whose side of the DDS match completes late gets the first messages in one
+    burst (none lost, see cmd_replay._late_match_depth): in CI the first 15 of 200 came within
+    7 ms, the last of them 83 ms after the first was due, and the rest on time. Those leading
+    messages (each less than half its wanted gap after the one before) are left out of the
+    timeline, but may be no more than a quarter of it; a replay that drifts from the timeline
+    still fails, as the median does not follow a drift."""
+    have = np.asarray(recv_ns, dtype=float)
+    want = np.asarray(want_ns, dtype=float)
+    k = 0
+    while k + 1 < len(have) and have[k + 1] - have[k] < 0.5 * (want[k + 1] - want[k]):
+        k += 1
+    assert k <= len(have) // 4, f"{k} of {len(have)} messages came in one burst"
+    err = (have[k:] - have[k]) - (want[k:] - want[k])
+    return np.abs(err - np.median(err)) / 1e6
+
+
 def test_schedule():
     assert schedule([5_000_000_000, 6_000_000_000, 5_500_000_000], 2.0) == [0.0, 0.5, 0.25]
     with pytest.raises(ValueError, match="rate"):
@@ -58,13 +78,8 @@ def test_replay_receive_timing(bag):
     assert [it["f"] for it in left] == [m.wrench.force.x for _, m in rec]
     assert [it["stamp"] for it in left] == \
         [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rec]
-    want = (np.array([t for t, _ in rec]) - rec[0][0]) / 1.5
-    have = np.array([it["recv"] for it in left]) - left[0]["recv"]
-    # the timeline up to one constant offset (the median): a subscriber whose side of the
-    # DDS match completes late gets the first messages in one burst (none lost, see
-    # cmd_replay._late_match_depth); that must not shift every later message's error
-    err = have - want
-    err_ms = np.abs(err - np.median(err)) / 1e6
+    err_ms = _timeline_error_ms([it["recv"] for it in left],
+                                np.array([t for t, _ in rec]) / 1.5)
     assert np.percentile(err_ms, 95) < 25.0, np.percentile(err_ms, 95)
 
 
@@ -73,11 +88,9 @@ def test_replay_stamp_timing(bag):
     right = [it for it in got if it["key"] == "hands_right"]
     assert len(right) == len(_recorded(bag, "hands_right")) >= 0.95 * N
     stamps = np.array([it["stamp"] for it in right])
-    want = (stamps - stamps[0]) / 4.0  # 5 s of sim time in 1.25 s
-    have = np.array([it["recv"] for it in right]) - right[0]["recv"]
-    err_ms = np.abs(have - want) / 1e6
+    err_ms = _timeline_error_ms([it["recv"] for it in right], stamps / 4.0)  # 5 s in 1.25 s
     assert np.percentile(err_ms, 95) < 25.0, np.percentile(err_ms, 95)
-    assert abs((have[-1] - want[-1]) / 1e9) < 0.05
+    assert err_ms[-1] < 50.0, err_ms[-1]  # the whole run took 1.25 s, not the bag's 5 s
 
 
 def test_replay_rejects_unknown_topic(bag):
