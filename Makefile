@@ -22,15 +22,16 @@ $(VENV)/.deps-installed: requirements.txt
 SOURCES := $(shell find $(PACKAGES) config tools -type f \( -name '*.py' -o -name '*.yaml' \
 	-o -name '*.cfg' -o -name 'package.xml' -o -path '*/resource/*' \) -not -path '*/build/*' \
 	-not -path '*/__pycache__/*' -not -path '*.egg-info/*' 2>/dev/null)
-# The list of those files is a prerequisite too (rewritten only when it changes), so a renamed
-# or deleted module is reinstalled as well (a rename keeps the old timestamp).
+# "Changed" is judged by content, not timestamps: the stamp file holds every source's name and
+# SHA-256 and is rewritten only when one of them differs, so an edit, a rename, a deletion and
+# a file copied in with an old timestamp (`cp -p`, a checkout) all reinstall; a bare touch does not.
 SOURCE_LIST := $(VENV)/.sources
-$(shell mkdir -p $(VENV) && printf '%s\n' $(SOURCES) | sort > $(SOURCE_LIST).new && \
+$(shell mkdir -p $(VENV) && sha256sum $(SOURCES) | sort -k 2 > $(SOURCE_LIST).new && \
 	(cmp -s $(SOURCE_LIST).new $(SOURCE_LIST) || mv $(SOURCE_LIST).new $(SOURCE_LIST)); \
 	rm -f $(SOURCE_LIST).new)
 install: $(VENV)/.pkgs-installed
 
-$(VENV)/.pkgs-installed: $(VENV)/.deps-installed $(SOURCES) $(SOURCE_LIST)
+$(VENV)/.pkgs-installed: $(VENV)/.deps-installed $(SOURCE_LIST)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall $(addprefix ./,$(PACKAGES))
 	@touch $@
 

@@ -189,6 +189,7 @@ class Plant:
         self.pub_hand = pub("device_handrail", emu["device_handrail"])
         self.pub_cmd = pub("device_motor_cmd")
         self.imu, self.enc, self.hand, self.cmds, self.diag = {}, {}, {}, {}, {}
+        self.hw_estop = []  # /safety/hardware_estop levels, in arrival order
         self.subs = [
             sub("device_imu", lambda m: self.imu.__setitem__(*self._imu(m))),
             sub("device_encoders", lambda m: self.enc.__setitem__(
@@ -199,6 +200,7 @@ class Plant:
                 cv.stamp_to_ns(m.header.stamp), []).append(tuple(m.effort)),
                 emu["device_motor_cmd"]),
             sub("diagnostics", lambda m: self.diag.update(cv.diagnostics_from_msg(m))),
+            sub("hardware_estop", lambda m: self.hw_estop.append(bool(m.data))),
         ]
 
     def _imu(self, m):
@@ -360,7 +362,10 @@ def test_garbage_and_corrupted_frames_are_counted_and_the_stream_goes_on(graph):
 
 
 def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
+    """... on /diagnostics and on /safety/hardware_estop, for the supervisor (latched: the
+    first frame's level, then each change)."""
     g = graph
+    g.wait(lambda: g.hw_estop == [False], "the released input on /safety/hardware_estop")
     g.call("/device_emulator/fault/mcu_estop_on")
     for k in (45, 46):
         g.publish_sample(k)
@@ -369,9 +374,11 @@ def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
         g.wait(lambda: k * T_NS in g.cmds, "the command of the e-stopped MCU")
         assert g.cmds[k * T_NS] == [(0.0, 0.0)]  # the H-bridges drive nothing
     _diag(g, "mcu_bridge", "mcu.estop", lambda v: v == 1, "== 1 (status bit 2)")
+    g.wait(lambda: g.hw_estop == [False, True], "the asserted input on /safety/hardware_estop")
     g.call("/device_emulator/fault/mcu_estop_off")
     _run_samples(g, range(47, 51))
     _diag(g, "mcu_bridge", "mcu.estop", lambda v: v == 0, "== 0")
+    g.wait(lambda: g.hw_estop == [False, True, False], "the release on /safety/hardware_estop")
 
 
 def test_unplug_and_replug_reconnect_without_restarting(graph):

@@ -71,6 +71,15 @@ def test_stamp_join_skip_absent_does_not_wait_again_for_an_input_that_stopped():
     assert j.take_ready() == []
     j.saw("b")
     assert j.absent == set() and j.add("a", 4, "a4") is None
+    # force: complete and take_ready in one call, the forced sample first; nothing for a
+    # sample that fired already
+    j = StampJoin(("a", "b"), skip_absent=True)
+    j.add("a", 1, "a1", now=1.0)
+    assert j.force(1) == [(1, {"a": "a1", "b": None})]
+    j.add("a", 2, "a2", now=1.01)
+    j.add("a", 3, "a3", now=1.02)
+    assert j.force(2) == [(2, {"a": "a2", "b": None}), (3, {"a": "a3", "b": None})]
+    assert j.force(3) == [] and j.forced == 3
 
 
 def test_stamp_join_timeout_restarts_after_a_stall_of_the_stage():

@@ -9,18 +9,14 @@
   running: a real process over real DDS (tests/failing_handler_node.py).
 """
 import math
-import os
 import pathlib
 import signal
-import subprocess
-import sys
 import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from twip_control.nodes.supervisor import NAME, state_from_msg
-from twip_msgs_py import contract
 from twip_msgs_py import convert as cv
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -89,57 +85,28 @@ def test_joint_states_beyond_the_physical_bounds_are_refused():
 
 
 def test_a_failing_handler_is_counted_and_the_node_keeps_running():
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Bool
 
-    from twip_msgs_py.qos import qos_profile
-    proc = subprocess.Popen([sys.executable, str(HERE / "failing_handler_node.py")],
-                            env=dict(os.environ), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    diag = {}
-    try:
-        node = rclpy.create_node("failing_handler_probe", context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        t = contract.topic("estop")
-        pub = node.create_publisher(Bool, t.name, qos_profile(t))
-        td = contract.topic("diagnostics")
+    from node_probe import NodeProbe
+    with NodeProbe([str(HERE / "failing_handler_node.py")], "failing_handler_probe") as p:
+        pub = p.publisher("estop", Bool)
 
-        def on_diag(m):
-            for st in m.status:
-                if st.name == "failing_handler":
-                    diag.update(level=st.level, message=st.message,
-                                **{kv.key: kv.value for kv in st.values})
-        node.create_subscription(td.msg_class(), td.name, on_diag, qos_profile(td))
+        def diag():
+            return p.status("failing_handler")
 
-        def until(cond, what, timeout=30.0):
-            t0 = time.monotonic()
-            while not cond():
-                assert proc.poll() is None, f"the node died waiting for {what}"
-                assert time.monotonic() - t0 < timeout, f"timed out waiting for {what}: {diag}"
-                ex.spin_once(timeout_sec=0.05)
-
-        until(lambda: "handled" in diag and pub.get_subscription_count() > 0, "the node")
+        p.until(lambda: "handled" in diag() and pub.get_subscription_count() > 0, "the node")
         for data in (True, False, True, False):  # two failures, two good messages
             pub.publish(Bool(data=data))
-            until(lambda: int(diag.get("estop.received", 0)) >= 1, "the first message")
+            p.until(lambda: int(diag().get("estop.received", 0)) >= 1, "the first message")
             time.sleep(0.05)
-        until(lambda: diag.get("handled") == "2" and diag.get("estop.handler_errors") == "2",
-              "both good messages handled after both failures")
-        assert diag["level"] == DiagnosticStatus.ERROR
-        assert "/safety/estop: OverflowError: a value the handler cannot use" in diag["message"]
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=ctx)
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-        out = proc.communicate(timeout=20)[0]
-    assert proc.returncode in (0, -signal.SIGINT), out
-    assert out.count("Traceback") == 1, out  # the first failure with its stack, then one line
-    assert "counted in estop.handler_errors; the node keeps running" in out
+        p.until(lambda: diag().get("handled") == "2" and diag().get("estop.handler_errors")
+                == "2", "both good messages handled after both failures")
+        assert diag()["level"] == DiagnosticStatus.ERROR
+        assert "/safety/estop: OverflowError: a value the handler cannot use" in \
+            diag()["message"]
+    assert p.returncode in (0, -signal.SIGINT), p.output
+    assert p.output.count("Traceback") == 1, p.output  # the first failure, then one line
+    assert "counted in estop.handler_errors; the node keeps running" in p.output
 
 
 def test_a_goal_stamped_far_ahead_is_refused_an_old_one_is_not():

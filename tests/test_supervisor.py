@@ -267,6 +267,39 @@ def test_estop_while_armed_disarms():
     assert r.step(estop=True).state is State.IDLE
 
 
+@pytest.mark.parametrize("start", [State.WALKING, State.HOLDING, State.PROTECTIVE_STOP])
+def test_hardware_estop_stops_with_the_motors_off_and_needs_release_and_reset(start):
+    """The MCU's e-stop input has cut the H-bridges: the machine must say so (motors off: the
+    mixer sends 0 V and the loops hold) rather than balance on voltage that is not applied;
+    also from a software e-stop's controlled stop."""
+    r = Rig()
+    r.to(State.HOLDING if start is State.PROTECTIVE_STOP else start)
+    if start is State.PROTECTIVE_STOP:
+        assert r.step(estop=True).stop_category == STOP_CONTROLLED
+    out = r.step(hardware_estop=True, hands_on=True)
+    assert out.state is State.PROTECTIVE_STOP and out.stop_category == STOP_POWER_OFF
+    assert not out.motors_enabled and not out.outer_loops_enabled and out.stop_request
+    assert "hardware e-stop" in out.reason
+    out = r.step(hardware_estop=True, reset_request=True)
+    assert out.state is State.PROTECTIVE_STOP and "hardware e-stop" in out.refused
+    assert "still asserted" in out.refused
+    out = r.steps(20, hands_on=True)  # released but not reset: still stopped, motors off
+    assert out.state is State.PROTECTIVE_STOP and not out.motors_enabled
+    assert r.step(reset_request=True).state is State.IDLE  # category 0: arm to restart
+    assert "hardware e-stop" in r.step(hardware_estop=True, arm_request=True).refused
+    assert r.sup.state is State.IDLE
+
+
+def test_hardware_estop_while_armed_disarms_and_a_fall_still_wins():
+    r = Rig()
+    r.step(arm_request=True)
+    assert r.step(hardware_estop=True).state is State.IDLE
+    r = Rig()
+    r.to(State.BALANCING)
+    out = r.step(hardware_estop=True, pitch=40 * DEG)
+    assert out.state is State.FALLEN
+
+
 # ------------------------------------------------------------------ logging
 def test_every_transition_is_returned_with_its_reason():
     r = Rig()

@@ -5,7 +5,7 @@ The test plays the drivers and handrail_intent (/imu/data, /joint_states, /handr
 service), and reads /safety/state per sample: arm -> engage after 5 upright samples -> walking
 when the hands are on (walk command limited by the acceleration limit) -> hands off: a
 controlled stop, motors on; e-stop by topic and by service (controlled stop, reset refused while
-asserted); stale IMU (no /imu/data for 3 periods) -> motors off, each sample decided on time
+asserted); the hardware e-stop (/safety/hardware_estop: motors off, reset to idle); stale IMU (no /imu/data for 3 periods) -> motors off, each sample decided on time
 without it; pitch beyond 25 deg -> fallen, motors off, latched until reset, re-arm with the
 engage hysteresis.
 """
@@ -40,7 +40,7 @@ class Operator:
         self.ex.add_node(self.node)
         self.pubs = {}
         for key in ("clock", "imu", "joint_states", "handrail_left", "handrail_right", "intent",
-                    "estop", "odom"):
+                    "estop", "hardware_estop", "odom"):
             t = contract.topic(key)
             self.pubs[key] = self.node.create_publisher(t.msg_class(), t.name, qos_profile(t))
         self.states, self.diag = {}, {}
@@ -76,6 +76,9 @@ class Operator:
 
     def estop(self, on):
         self.pubs["estop"].publish(self.Bool(data=on))
+
+    def hardware_estop(self, on):
+        self.pubs["hardware_estop"].publish(self.Bool(data=on))
 
     def publish_imu(self, s):
         psi = math.radians(self.pitch_deg)
@@ -215,6 +218,26 @@ def test_estop_topic_and_service_controlled_stop_reset_refused_while_asserted(op
     assert op.run(1)[0]["estop"] is False  # the press counted once
     op.call("reset")
     assert op.run(1)[0]["state"] == "holding"
+
+
+def test_hardware_estop_stops_with_the_motors_off_until_released_reset_and_rearmed(op):
+    """/safety/hardware_estop (mcu_bridge: the MCU's e-stop input has cut the H-bridges)."""
+    assert op.run(1)[0]["motors_enabled"] is True
+    op.hardware_estop(True)
+    s = op.run(3)[-1]
+    assert s["state"] == "protective_stop" and s["stop_category"] == 0, s
+    assert s["motors_enabled"] is False and s["estop"] is True and "hardware e-stop" in s["reason"]
+    op.call("reset")
+    s = op.run(1)[0]
+    assert "hardware e-stop (the motor controller's e-stop input) still asserted" in \
+        s["refused"], s
+    op.hardware_estop(False)
+    op.run(2)
+    op.call("reset")
+    assert op.run(1)[0]["state"] == "idle"  # category 0: motors off until armed again
+    op.wait(lambda: op.diag.get("safety_supervisor", {}).get("estop_hardware") == "0",
+            "estop_hardware 0 on /diagnostics")
+    _arm_and_engage(op)
 
 
 def test_stale_imu_turns_the_motors_off(op):

@@ -83,7 +83,8 @@ ROLES = {
     "mixer": _one(("balance_voltage", "steering_voltage", "safety_state"), ("device_motor_cmd",)),
     # its own /clock subscription besides the time source's (input-timeout stall detection)
     "safety_supervisor": _one(("imu", "joint_states", "handrail_left", "handrail_right",
-                               "intent"), ("safety_state",), newest=("odom", "estop", "clock")),
+                               "intent"), ("safety_state",),
+                              newest=("odom", "estop", "hardware_estop", "clock")),
 }
 
 # The fewest processes and messages issue 5 allows: its nodes (no supervisor, issue 6), each
@@ -130,13 +131,14 @@ def sample_msg(key: str):
         "cascade_state": lambda: cv.cascade_state_to_msg(0, (0.01, 0.3, 0.0, 0.1, 0.3, 0.3)),
         "steering_voltage": lambda: cv.voltage_to_msg("steering_voltage", 0, -0.2),
         "device_motor_cmd": lambda: cv.motor_cmd_to_msg(0, 1.6, 1.4),
-        # the supervisor's 20 key/values (SupervisorOutput.as_dict + the node's own)
+        # the supervisor's 21 key/values (SupervisorOutput.as_dict + the node's own)
         "safety_state": lambda: cv.diagnostics_to_msg(0, "safety_supervisor", ok, "walking: ok", {
             "state": "walking", "motors_enabled": True, "outer_loops_enabled": True,
             "speed_scale": 1.0, "stop_request": False, "stop_category": -1, "standstill": False,
             "reason": "ok", "refused": "", "transitions": "", "sample": 1234, "v_ff": 0.0,
             "yaw_rate_ff": 0.0, "hands_on": True, "imu_age_s": 0.004, "encoder_age_s": 0.004,
-            "force_age_s": 0.004, "estop": False, "estop_topic": False, "estop_latch": False}),
+            "force_age_s": 0.004, "estop": False, "estop_topic": False, "estop_latch": False,
+            "estop_hardware": False}),
         "diagnostics": lambda: cv.diagnostics_to_msg(0, "node", ok, "ok", {
             f"input_{i}.received": 1000 for i in range(8)}),
     }

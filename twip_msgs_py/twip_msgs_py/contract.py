@@ -138,6 +138,11 @@ _TOPICS = [
           "data: true = e-stop asserted (a level, held until false)", None,
           "operator / teleop", "Software e-stop: a controlled stop (category 2) while asserted; "
           "reset refused until released."),
+    Topic("hardware_estop", "/safety/hardware_estop", "std_msgs/msg/Bool", LATCHED, "",
+          "data: true = the motor controller's e-stop input asserted (its outputs are zero)",
+          None, "mcu_bridge", "The MCU's hardware e-stop input (status bit 2, docs/protocol.md), "
+          "published when it changes: a motors-off protective stop (category 0) while asserted; "
+          "reset and arm refused until released."),
     Topic("diagnostics", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", COMMAND, "",
           "key/value status", 1.0, "every node", "Input rates, ages, rejections, misses."),
 ]

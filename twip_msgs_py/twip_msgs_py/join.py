@@ -157,6 +157,13 @@ class StampJoin:
         self.forced += 1
         return slot
 
+    def force(self, stamp_ns: int, fill=None) -> list:
+        """A stage's timeout in one call: ``complete`` then ``take_ready``. Returns [(stamp,
+        {key: value})] of every sample it fires: ``stamp_ns`` first (none if it had fired),
+        then the waiting samples that only lacked an input it made absent, oldest first."""
+        got = self.complete(stamp_ns, fill)
+        return ([] if got is None else [(stamp_ns, got)]) + self.take_ready()
+
     def discard_before(self, stamp_ns: int) -> None:
         """Give up every incomplete sample older than ``stamp_ns`` (counted as dropped)."""
         for old in [s for s in self._pending if s < stamp_ns]:

@@ -80,8 +80,7 @@ class Cascade(ShellNode):
         if self.core.odom.state is None:  # no wheel sample yet: nothing to carry on from (and
             self.sensors.discard_before(k + 1)  # the wheels are not taken for stopped)
             return
-        self._without_wheels(self.sensors.complete(k, None)["imu"])
-        for _, got in self.sensors.take_ready():  # waiting with only the wheels missing
+        for _, got in self.sensors.force(k):  # and those waiting with only the wheels missing
             self._without_wheels(got["imu"])
 
     def _without_wheels(self, imu):

@@ -87,8 +87,7 @@ class HandrailIntent(ShellNode):
         stamp = self.join.overdue(time.monotonic(), self.force_timeout, since=self.resumed_at)
         if stamp is None:
             return
-        self._fire_stale(stamp, self.join.complete(stamp, None))
-        for s, got in self.join.take_ready():  # waiting with only the absent grips missing
+        for s, got in self.join.force(stamp):  # and those lacking only the absent grips
             self._fire_stale(s, got)
 
     def _fire_stale(self, stamp, got):

@@ -13,7 +13,9 @@ a supervisor lagging the graph never takes its own lag for stale sensors.
 Out: /safety/state (DiagnosticArray stamped t_k: the decision, the limited walk command, the
 input ages; ``state_from_msg`` reads it back) and /diagnostics. E-stop: /safety/estop
 (std_msgs/Bool, a level) or the ~/estop service (a latch, cleared by ~/release_estop); either
-one asserts it. Requests: ~/arm, ~/disarm, ~/reset (std_srvs/Trigger): queued for the next
+one asserts it (a controlled stop, balancing). /safety/hardware_estop (latched Bool from
+mcu_bridge): the motor controller's e-stop input cut the motors; a protective stop with the
+motors off, so the loops hold instead of winding up. Requests: ~/arm, ~/disarm, ~/reset (std_srvs/Trigger): queued for the next
 sample; the outcome (transition or refusal with its reason) is in /safety/state.
 """
 from __future__ import annotations
@@ -141,6 +143,7 @@ class SafetySupervisorNode(ShellNode):
         self.estop_topic = False
         self.estop_pressed = False  # asserted on the topic since the last sample
         self.estop_latch = False
+        self.estop_hardware = False  # the MCU's e-stop input (/safety/hardware_estop, a level)
         self.requests = {"arm": False, "disarm": False, "reset": False}
         self.pub_state = self.publisher("safety_state")
         self._last_input_wall = -math.inf
@@ -164,6 +167,8 @@ class SafetySupervisorNode(ShellNode):
                        required=self.p["pair_intent"], check_age=False)
         self.subscribe("estop", lambda m: bool(m.data), self._on_estop, check_age=False,
                        required=False)
+        self.subscribe("hardware_estop", lambda m: bool(m.data), self._on_hardware_estop,
+                       check_age=False, required=False)
         # forward speed for the standstill flag (optional: not paired, the newest fresh one)
         self.subscribe("odom", lambda m: fut("odom", cv.odom_from_msg(m, "odom")),
                        lambda o: self._newest("odom", o.stamp_ns, o.v), required=False,
@@ -192,10 +197,7 @@ class SafetySupervisorNode(ShellNode):
         stamp = self.join.overdue(time.monotonic(), self.p["input_timeout_s"],
                                   since=self.resumed_at)
         if stamp is not None:
-            self.count("steps.timeout")
-            self.join.complete(stamp)  # what it lacked is absent: not waited for again
-            self._step(stamp)
-            self._step_ready()
+            self._step_forced("steps.timeout", stamp)
 
     # ------------------------------------------------------------------ inputs
     def _newest(self, key: str, stamp_ns: int, value) -> None:
@@ -240,15 +242,14 @@ class SafetySupervisorNode(ShellNode):
             return
         due = (now // self.period_ns - self.p["late_periods"]) * self.period_ns
         if due > self.last_stepped and due >= 0:
-            self.count("steps.late")
-            self.join.complete(due)  # what it lacked is absent: not waited for again
-            self._step(due)
-            self._step_ready()
+            self._step_forced("steps.late", due)
 
-    def _step_ready(self) -> None:
-        """The waiting samples that are complete but for an input now known absent."""
-        for stamp, _ in self.join.take_ready():
-            self.count("steps.without_absent")
+    def _step_forced(self, counter: str, stamp_ns: int) -> None:
+        """Decide ``stamp_ns`` with what it has (counted in ``counter``; what it lacked is
+        absent, not waited for again), then the waiting samples that are complete but for an
+        input now known absent (``steps.without_absent``)."""
+        for i, (stamp, _) in enumerate(self.join.force(stamp_ns)):
+            self.count(counter if i == 0 else "steps.without_absent")
             self._step(stamp)
 
     def _on_estop(self, asserted: bool) -> None:
@@ -257,6 +258,12 @@ class SafetySupervisorNode(ShellNode):
         self.estop_topic = asserted
         # a press shorter than a sample (or during a gap of inputs) still reaches the next one
         self.estop_pressed = self.estop_pressed or asserted
+
+    def _on_hardware_estop(self, asserted: bool) -> None:
+        if asserted != self.estop_hardware:
+            self.get_logger().warning("hardware e-stop (the motor controller's input): " +
+                                      ("asserted: motors cut" if asserted else "released"))
+        self.estop_hardware = asserted
 
     # ------------------------------------------------------------------ services
     def _request(self, what: str, resp):
@@ -307,6 +314,7 @@ class SafetySupervisorNode(ShellNode):
             t, None if imu is None else imu[1][0], self._stamp_s("imu"),
             self._stamp_s("joint_states"), force_stamp, 0.0 if f_l is None else f_l[1],
             0.0 if f_r is None else f_r[1], v_ff, w_ff, estop=estop,
+            hardware_estop=self.estop_hardware,
             arm_request=req["arm"], reset_request=req["reset"], disarm_request=req["disarm"],
             speed=speed)
         out = d.out
@@ -320,8 +328,9 @@ class SafetySupervisorNode(ShellNode):
         values.update({"sample": stamp_ns // self.period_ns, "v_ff": d.v_ff,
                        "yaw_rate_ff": d.yaw_rate_ff, "hands_on": d.hands_on,
                        "imu_age_s": d.ages[0], "encoder_age_s": d.ages[1],
-                       "force_age_s": d.ages[2], "estop": estop,
-                       "estop_topic": self.estop_topic, "estop_latch": self.estop_latch})
+                       "force_age_s": d.ages[2], "estop": estop or self.estop_hardware,
+                       "estop_topic": self.estop_topic, "estop_latch": self.estop_latch,
+                       "estop_hardware": self.estop_hardware})
         self.state_values = values
         self.pub_state.publish(cv.diagnostics_to_msg(
             stamp_ns, NAME, _level(out), f"{out.state.value}: {out.reason}"[:200], values))
@@ -332,7 +341,8 @@ class SafetySupervisorNode(ShellNode):
         return {"state": s.state.value, "reason": s.reason,
                 "transitions_total": s.transitions_total, "join.fired": self.join.fired,
                 "join.dropped": self.join.dropped, "join.late": self.join.late,
-                "estop": int(self.estop_topic or self.estop_pressed or self.estop_latch)}
+                "estop": int(self.estop_topic or self.estop_pressed or self.estop_latch),
+                "estop_hardware": int(self.estop_hardware)}
 
 
 def main(args=None) -> int:

@@ -69,7 +69,7 @@ class SafetyStage:
     def step(self, t: float, pitch: Optional[float], imu_stamp: Optional[float],
              encoder_stamp: Optional[float], force_stamp: Optional[float], f_left: float,
              f_right: float, v_ff: float, yaw_rate_ff: float, estop: bool = False,
-             arm_request: bool = False, reset_request: bool = False,
+             hardware_estop: bool = False, arm_request: bool = False, reset_request: bool = False,
              disarm_request: bool = False, speed: Optional[float] = None) -> SafetyDecision:
         """Stamps in seconds on the same clock as ``t`` (None: never received); force_stamp is
         the older of the two grips' stamps."""
@@ -77,7 +77,7 @@ class SafetyStage:
         ages = (_age(t, imu_stamp), _age(t, encoder_stamp), _age(t, force_stamp))
         out = self.supervisor.step(SupervisorInput(
             t=t, pitch=pitch, imu_age=ages[0], encoder_age=ages[1], force_age=ages[2],
-            hands_on=hands, estop=estop, arm_request=arm_request, reset_request=reset_request,
+            hands_on=hands, estop=estop, hardware_estop=hardware_estop, arm_request=arm_request, reset_request=reset_request,
             disarm_request=disarm_request, speed=speed))
         if out.motors_enabled and out.outer_loops_enabled:
             v, w = self.limiter.step(v_ff, yaw_rate_ff, self.dt, out.speed_scale,

@@ -13,7 +13,7 @@ States::
     idle --arm--> armed --upright N samples--> balancing --hands on--> walking
     walking --hands off--> holding --hands on--> walking
     any motors-on state --e-stop / stale encoders--> protective_stop (category 2, balancing)
-    any motors-on state --stale IMU--> protective_stop (category 0, motors off)
+    any motors-on state --stale IMU / hardware e-stop--> protective_stop (category 0, motors off)
     any motors-on state, and armed --|pitch| > fall angle--> fallen (motors off)
     fallen / protective_stop(0) --reset--> idle;  protective_stop(2) --reset--> holding
 
@@ -126,6 +126,9 @@ class SupervisorInput:
     force_age: float  # s, newest handrail force sample (both grips)
     hands_on: bool  # grip detected from the forces (GripDetector)
     estop: bool = False  # e-stop asserted (level, not edge)
+    # the motor controller's own e-stop input (the MCU's status bit 2, docs/protocol.md): its
+    # outputs are already zero, whatever is commanded; a level
+    hardware_estop: bool = False
     arm_request: bool = False
     reset_request: bool = False
     disarm_request: bool = False
@@ -169,6 +172,14 @@ class SupervisorOutput:
             "transitions": "; ".join(f"{tr.from_state.value}->{tr.to_state.value}: {tr.reason}"
                                      for tr in self.transitions),
         }
+
+
+def _which_estop(u: SupervisorInput) -> str:
+    """The e-stop(s) asserted in ``u``, as a refusal or a reason names them."""
+    both = u.estop and u.hardware_estop
+    return ("e-stop and hardware e-stop" if both else
+            "hardware e-stop (the motor controller's e-stop input)" if u.hardware_estop
+            else "e-stop")
 
 
 _MOTORS_ON = {State.BALANCING, State.WALKING, State.HOLDING, State.PROTECTIVE_STOP}
@@ -231,6 +242,12 @@ class SafetySupervisor:
             if pitch_ok and abs(u.pitch) > self._fall:
                 self._go(t, State.FALLEN, f"fall: |pitch| {math.degrees(abs(u.pitch)):.1f} deg "
                          f"> fall_angle_deg {p.fall_angle_deg:g}", STOP_POWER_OFF)
+            elif u.hardware_estop:
+                # the H-bridges are off already: the robot is not balanced any more, so the
+                # machine must not go on as if it were (the loops would wind up on voltage
+                # that is not applied and pass it at once when the input is released)
+                self._go(t, State.PROTECTIVE_STOP, "hardware e-stop: the motor controller's "
+                         "e-stop input cut the motors", STOP_POWER_OFF)
             elif not imu_fresh:
                 why = (f"no valid pitch ({u.pitch!r})" if not pitch_ok else
                        f"IMU age {u.imu_age * 1e3:.0f} ms > {p.imu_max_age * 1e3:.0f} ms")
@@ -253,8 +270,8 @@ class SafetySupervisor:
             elif s is State.HOLDING and self._on_count >= p.hands_on_samples:
                 self._go(t, State.WALKING, f"hands on for {self._on_count} samples")
             elif s is State.PROTECTIVE_STOP and u.reset_request:
-                if u.estop:
-                    refused = "reset refused: e-stop still asserted"
+                if u.estop or u.hardware_estop:
+                    refused = f"reset refused: {_which_estop(u)} still asserted"
                 elif not enc_fresh:
                     refused = "reset refused: encoders still stale"
                 else:
@@ -269,16 +286,16 @@ class SafetySupervisor:
                 refused = f"arm refused in state {s.value}: already engaged"
         elif s in (State.FALLEN, State.PROTECTIVE_STOP):  # latched, motors off
             if u.reset_request:
-                if u.estop:
-                    refused = "reset refused: e-stop still asserted"
+                if u.estop or u.hardware_estop:
+                    refused = f"reset refused: {_which_estop(u)} still asserted"
                 else:
                     self._go(t, State.IDLE, f"reset after {s.value}: motors off, arm to restart")
             elif u.arm_request:
                 refused = f"arm refused: {s.value} is latched until reset"
         elif s is State.IDLE:
             if u.arm_request:
-                if u.estop:
-                    refused = "arm refused: e-stop asserted"
+                if u.estop or u.hardware_estop:
+                    refused = f"arm refused: {_which_estop(u)} asserted"
                 elif not imu_fresh:
                     refused = "arm refused: no fresh IMU sample"
                 elif not enc_fresh:
@@ -294,8 +311,8 @@ class SafetySupervisor:
                 self._go(t, State.FALLEN, f"fall while armed: |pitch| "
                          f"{math.degrees(abs(u.pitch)):.1f} deg > fall_angle_deg "
                          f"{p.fall_angle_deg:g}", STOP_POWER_OFF)
-            elif u.estop:
-                self._go(t, State.IDLE, "e-stop while armed")
+            elif u.estop or u.hardware_estop:
+                self._go(t, State.IDLE, f"{_which_estop(u)} while armed")
             elif u.disarm_request:
                 self._go(t, State.IDLE, "disarm request")
             elif imu_fresh and enc_fresh and abs(u.pitch) <= self._engage:

@@ -4,7 +4,10 @@ Up: each SENSORS frame (docs/protocol.md section 2) -> /device/encoders (absolut
 /device/handrail (FSR ADC codes), exactly as plant_sim publishes them, stamped with the control
 period's grid stamp k * T (cores/stamps.py; ``stamp_source: clock``: the period the frame arrives
 in, never a later one; a frame in a period already stamped is held and published when the next
-period begins, a further one replaces it: counted ``stamp_held`` / ``stamp_merged``).
+period begins, a further one replaces it: counted ``stamp_held`` / ``stamp_merged``). The
+MCU's hardware e-stop input (status bit 2) -> /safety/hardware_estop (latched std_msgs/Bool,
+published at the first frame and whenever it changes): the supervisor stops with the motors off
+instead of running its loops on voltage the H-bridges do not apply.
 
 Down: /device/motor_cmd -> MOTOR_CMD frames through a CommandWatchdog (docs/safety.md): a command
 is sent when it arrives (sample = its stamp / T); each control period without a fresh command
@@ -17,6 +20,7 @@ from __future__ import annotations
 import sys
 
 from rclpy.clock import Clock, ClockType
+from std_msgs.msg import Bool
 
 from twip_control.safety.watchdog import CommandWatchdog
 from twip_drivers.cores.stamps import ClockStamper, grid_ns, mcu_time_stamp
@@ -59,6 +63,8 @@ class McuBridge(BridgeNode):
         self.watchdog = build_watchdog(self)
         self.pub_enc = self.publisher("device_encoders")
         self.pub_hand = self.publisher("device_handrail")
+        self.pub_hw_estop = self.publisher("hardware_estop", required=False)
+        self.hw_estop = None  # the level last published (None: no frame yet)
         self.subscribe("device_motor_cmd", cv.motor_cmd_from_msg, self._on_cmd)
         self.last_stamp = -1
         self.last_reading = None
@@ -92,6 +98,8 @@ class McuBridge(BridgeNode):
         if not self.clock_seen:
             return
         r = self.guarded(self.backend.read)
+        if r is not None:
+            self._hardware_estop(bool(r.estop))
         now = self.now_ns()
         if self.p["stamp_source"] == "mcu_time":
             if r is not None:
@@ -104,6 +112,17 @@ class McuBridge(BridgeNode):
         for stamp, reading in (self.stamper.tick(now) if r is None
                                else self.stamper.arrive(now, r)):
             self._publish(stamp, reading)
+
+    def _hardware_estop(self, asserted: bool) -> None:
+        """Publish the MCU's e-stop input when it changes (latched: a late supervisor gets it)."""
+        if asserted == self.hw_estop:
+            return
+        first, self.hw_estop = self.hw_estop is None, asserted
+        self.pub_hw_estop.publish(Bool(data=asserted))
+        if asserted:
+            self.get_logger().warning("MCU hardware e-stop input asserted: motors cut")
+        elif not first:
+            self.get_logger().info("MCU hardware e-stop input released")
 
     def _publish(self, stamp: int, r) -> None:
         self.last_stamp = stamp
@@ -174,6 +193,7 @@ class McuBridge(BridgeNode):
                         "mcu.watchdog_tripped": int(r.watchdog_tripped),
                         "mcu.estop": int(r.estop), "mcu.last_cmd_sample": r.last_cmd_sample,
                         "mcu.rx_errors": r.mcu_rx_errors})
+        out["hardware_estop"] = -1 if self.hw_estop is None else int(self.hw_estop)
         out["last_stamp_ns"] = self.last_stamp
         out.update(self.stamper.counts)
         return out
