@@ -26,7 +26,7 @@ SOURCES := $(shell find $(PACKAGES) config tools -type f \( -name '*.py' -o -nam
 # SHA-256 and is rewritten only when one of them differs, so an edit, a rename, a deletion and
 # a file copied in with an old timestamp (`cp -p`, a checkout) all reinstall; a bare touch does not.
 SOURCE_LIST := $(VENV)/.sources
-$(shell mkdir -p $(VENV) && sha256sum $(SOURCES) | sort -k 2 > $(SOURCE_LIST).new && \
+$(shell mkdir -p $(VENV) && sha256sum /dev/null $(SOURCES) | sort -k 2 > $(SOURCE_LIST).new && \
 	(cmp -s $(SOURCE_LIST).new $(SOURCE_LIST) || mv $(SOURCE_LIST).new $(SOURCE_LIST)); \
 	rm -f $(SOURCE_LIST).new)
 install: $(VENV)/.pkgs-installed

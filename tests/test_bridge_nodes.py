@@ -365,7 +365,8 @@ def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
     """... on /diagnostics and on /safety/hardware_estop, for the supervisor (latched: the
     first frame's level, then each change)."""
     g = graph
-    g.wait(lambda: g.hw_estop == [False], "the released input on /safety/hardware_estop")
+    g.wait(lambda: g.hw_estop[-1:] == [False], "the released input on /safety/hardware_estop")
+    seen = len(g.hw_estop)
     g.call("/device_emulator/fault/mcu_estop_on")
     for k in (45, 46):
         g.publish_sample(k)
@@ -374,11 +375,11 @@ def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
         g.wait(lambda: k * T_NS in g.cmds, "the command of the e-stopped MCU")
         assert g.cmds[k * T_NS] == [(0.0, 0.0)]  # the H-bridges drive nothing
     _diag(g, "mcu_bridge", "mcu.estop", lambda v: v == 1, "== 1 (status bit 2)")
-    g.wait(lambda: g.hw_estop == [False, True], "the asserted input on /safety/hardware_estop")
+    g.wait(lambda: g.hw_estop[seen:] == [True], "the asserted input on /safety/hardware_estop")
     g.call("/device_emulator/fault/mcu_estop_off")
     _run_samples(g, range(47, 51))
     _diag(g, "mcu_bridge", "mcu.estop", lambda v: v == 0, "== 0")
-    g.wait(lambda: g.hw_estop == [False, True, False], "the release on /safety/hardware_estop")
+    g.wait(lambda: g.hw_estop[seen:] == [True, False], "the release on /safety/hardware_estop")
 
 
 def test_unplug_and_replug_reconnect_without_restarting(graph):

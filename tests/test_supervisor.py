@@ -290,6 +290,15 @@ def test_hardware_estop_stops_with_the_motors_off_and_needs_release_and_reset(st
     assert r.sup.state is State.IDLE
 
 
+def test_hardware_estop_comes_before_stale_imu_and_the_software_estop():
+    r = Rig()
+    r.to(State.WALKING)
+    out = r.step(hardware_estop=True, estop=True, imu_age=1.0)
+    assert out.stop_category == STOP_POWER_OFF and "hardware e-stop" in out.reason
+    out = r.step(hardware_estop=True, estop=True, reset_request=True)
+    assert out.refused == "reset refused: e-stop and hardware e-stop still asserted"
+
+
 def test_hardware_estop_while_armed_disarms_and_a_fall_still_wins():
     r = Rig()
     r.step(arm_request=True)

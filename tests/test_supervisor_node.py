@@ -2,12 +2,12 @@
 
 The test plays the drivers and handrail_intent (/imu/data, /joint_states, /handrail/*/wrench,
 /handrail/intent, stamped per sample, with /clock) and the operator (arm, reset, e-stop topic and
-service), and reads /safety/state per sample: arm -> engage after 5 upright samples -> walking
-when the hands are on (walk command limited by the acceleration limit) -> hands off: a
-controlled stop, motors on; e-stop by topic and by service (controlled stop, reset refused while
-asserted); the hardware e-stop (/safety/hardware_estop: motors off, reset to idle); stale IMU (no /imu/data for 3 periods) -> motors off, each sample decided on time
-without it; pitch beyond 25 deg -> fallen, motors off, latched until reset, re-arm with the
-engage hysteresis.
+service), and reads /safety/state per sample: arm -> engage after 5 upright samples -> walking when
+the hands are on (walk command limited by the acceleration limit) -> hands off: a controlled stop,
+motors on; e-stop by topic and by service (controlled stop, reset refused while asserted); the
+hardware e-stop (/safety/hardware_estop: motors off, reset to idle); stale IMU (no /imu/data for 3
+periods) -> motors off, each sample decided on time without it; pitch beyond 25 deg -> fallen,
+motors off, latched until reset, re-arm with the engage hysteresis.
 """
 import math
 import os
@@ -232,12 +232,31 @@ def test_hardware_estop_stops_with_the_motors_off_until_released_reset_and_rearm
     assert "hardware e-stop (the motor controller's e-stop input) still asserted" in \
         s["refused"], s
     op.hardware_estop(False)
-    op.run(2)
+    assert _until_decided(op, lambda s: s["estop_hardware"] is False, "the release")
     op.call("reset")
     assert op.run(1)[0]["state"] == "idle"  # category 0: motors off until armed again
-    op.wait(lambda: op.diag.get("safety_supervisor", {}).get("estop_hardware") == "0",
-            "estop_hardware 0 on /diagnostics")
     _arm_and_engage(op)
+    # a pulse shorter than a sample (asserted and released before the next sample is decided)
+    # has cut the motors too: it stops
+    op.hardware_estop(True)
+    op.hardware_estop(False)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.3:  # both messages reach the supervisor meanwhile
+        op.spin()
+    s = op.run(1)[0]
+    assert s["state"] == "protective_stop" and s["stop_category"] == 0, s
+    assert s["estop_hardware"] is True and op.run(1)[0]["estop_hardware"] is False
+    op.call("reset")
+    assert op.run(1)[0]["state"] == "idle"
+    _arm_and_engage(op)
+
+
+def _until_decided(op, cond, what, samples=40):
+    """Step samples until one's /safety/state satisfies ``cond``."""
+    for _ in range(samples):
+        if cond(op.run(1)[0]):
+            return True
+    raise AssertionError(f"no sample with {what} in {samples} samples")
 
 
 def test_stale_imu_turns_the_motors_off(op):

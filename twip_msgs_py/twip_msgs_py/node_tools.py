@@ -424,13 +424,15 @@ class ShellNode(Node):
         return time.monotonic() - self.resumed_at < window_s
 
     def subscribe(self, key: str, parse: Callable, handle: Callable, check_age=True,
-                  required: bool = True):
+                  required: bool = True, depth: Optional[int] = None):
         """Subscribe to ``key``; each message is parsed by ``parse(msg, now_ns, max_age,
         max_future)`` (a ``convert.*_from_msg``); a ContractError counts as a rejection and is
         logged (throttled); a good value goes to ``handle(value)``. ``check_age``: True (the
         node's max_age and max_future), "future" (any age, but not beyond max_future: a message
         that waits for the sample of its stamp, such as a goal or the supervisor's decision) or
-        False (``parse(msg)`` only)."""
+        False (``parse(msg)`` only). ``depth``: this reader's history instead of the contract's
+        (not part of QoS matching): a latched level read with depth 1 keeps only the newest of
+        the messages that came while the node was busy, and a short pulse would be lost."""
         t = contract.topic(key)
         self.counts[f"{key}.received"] = 0
         self.counts[f"{key}.rejected"] = 0
@@ -455,7 +457,10 @@ class ShellNode(Node):
             except Exception as e:  # noqa: BLE001  one bad sample must not end the node
                 self._handler_error(key, e)
 
-        sub = self.create_subscription(t.msg_class(), t.name, _cb, qos_profile(t))
+        qos = qos_profile(t)
+        if depth is not None:
+            qos.depth = int(depth)
+        sub = self.create_subscription(t.msg_class(), t.name, _cb, qos)
         if required:
             self._subs[key] = sub
         return sub

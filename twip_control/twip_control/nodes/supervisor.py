@@ -14,9 +14,11 @@ Out: /safety/state (DiagnosticArray stamped t_k: the decision, the limited walk 
 input ages; ``state_from_msg`` reads it back) and /diagnostics. E-stop: /safety/estop
 (std_msgs/Bool, a level) or the ~/estop service (a latch, cleared by ~/release_estop); either
 one asserts it (a controlled stop, balancing). /safety/hardware_estop (latched Bool from
-mcu_bridge): the motor controller's e-stop input cut the motors; a protective stop with the
-motors off, so the loops hold instead of winding up. Requests: ~/arm, ~/disarm, ~/reset (std_srvs/Trigger): queued for the next
-sample; the outcome (transition or refusal with its reason) is in /safety/state.
+mcu_bridge): the motor controller's e-stop input cut the motors; a protective stop with the motors
+off, so the loops hold instead of winding up. ``estop`` on /safety/state and /diagnostics: any of
+them; ``estop_hardware``: the hardware one. Requests: ~/arm, ~/disarm, ~/reset (std_srvs/Trigger):
+queued for the next sample; the outcome (transition or refusal with its reason) is in
+/safety/state.
 """
 from __future__ import annotations
 
@@ -144,6 +146,7 @@ class SafetySupervisorNode(ShellNode):
         self.estop_pressed = False  # asserted on the topic since the last sample
         self.estop_latch = False
         self.estop_hardware = False  # the MCU's e-stop input (/safety/hardware_estop, a level)
+        self.estop_hardware_pressed = False  # asserted since the last sample
         self.requests = {"arm": False, "disarm": False, "reset": False}
         self.pub_state = self.publisher("safety_state")
         self._last_input_wall = -math.inf
@@ -167,8 +170,10 @@ class SafetySupervisorNode(ShellNode):
                        required=self.p["pair_intent"], check_age=False)
         self.subscribe("estop", lambda m: bool(m.data), self._on_estop, check_age=False,
                        required=False)
+        # a reader history of 10: each change counts, also a pulse that came while this node
+        # was busy (the contract's latched depth 1 would keep only its release)
         self.subscribe("hardware_estop", lambda m: bool(m.data), self._on_hardware_estop,
-                       check_age=False, required=False)
+                       check_age=False, required=False, depth=10)
         # forward speed for the standstill flag (optional: not paired, the newest fresh one)
         self.subscribe("odom", lambda m: fut("odom", cv.odom_from_msg(m, "odom")),
                        lambda o: self._newest("odom", o.stamp_ns, o.v), required=False,
@@ -248,8 +253,8 @@ class SafetySupervisorNode(ShellNode):
         """Decide ``stamp_ns`` with what it has (counted in ``counter``; what it lacked is
         absent, not waited for again), then the waiting samples that are complete but for an
         input now known absent (``steps.without_absent``)."""
-        for i, (stamp, _) in enumerate(self.join.force(stamp_ns)):
-            self.count(counter if i == 0 else "steps.without_absent")
+        for stamp, _ in self.join.force(stamp_ns):
+            self.count(counter if stamp == stamp_ns else "steps.without_absent")
             self._step(stamp)
 
     def _on_estop(self, asserted: bool) -> None:
@@ -264,6 +269,9 @@ class SafetySupervisorNode(ShellNode):
             self.get_logger().warning("hardware e-stop (the motor controller's input): " +
                                       ("asserted: motors cut" if asserted else "released"))
         self.estop_hardware = asserted
+        # a pulse shorter than a sample (contact bounce, a loose connector) has cut the motors
+        # too: it reaches the next sample, which stops and needs the reset
+        self.estop_hardware_pressed = self.estop_hardware_pressed or asserted
 
     # ------------------------------------------------------------------ services
     def _request(self, what: str, resp):
@@ -308,13 +316,14 @@ class SafetySupervisorNode(ShellNode):
         speed = (odom[1] if odom is not None and t - odom[0] * NS <= sp.encoder_max_age
                  else None)
         estop = self.estop_topic or self.estop_pressed or self.estop_latch
-        self.estop_pressed = False
+        hw_estop = self.estop_hardware or self.estop_hardware_pressed
+        self.estop_pressed = self.estop_hardware_pressed = False
         req, self.requests = self.requests, {"arm": False, "disarm": False, "reset": False}
         d = self.stage.step(
             t, None if imu is None else imu[1][0], self._stamp_s("imu"),
             self._stamp_s("joint_states"), force_stamp, 0.0 if f_l is None else f_l[1],
             0.0 if f_r is None else f_r[1], v_ff, w_ff, estop=estop,
-            hardware_estop=self.estop_hardware,
+            hardware_estop=hw_estop,
             arm_request=req["arm"], reset_request=req["reset"], disarm_request=req["disarm"],
             speed=speed)
         out = d.out
@@ -328,9 +337,9 @@ class SafetySupervisorNode(ShellNode):
         values.update({"sample": stamp_ns // self.period_ns, "v_ff": d.v_ff,
                        "yaw_rate_ff": d.yaw_rate_ff, "hands_on": d.hands_on,
                        "imu_age_s": d.ages[0], "encoder_age_s": d.ages[1],
-                       "force_age_s": d.ages[2], "estop": estop or self.estop_hardware,
+                       "force_age_s": d.ages[2], "estop": estop or hw_estop,
                        "estop_topic": self.estop_topic, "estop_latch": self.estop_latch,
-                       "estop_hardware": self.estop_hardware})
+                       "estop_hardware": hw_estop})
         self.state_values = values
         self.pub_state.publish(cv.diagnostics_to_msg(
             stamp_ns, NAME, _level(out), f"{out.state.value}: {out.reason}"[:200], values))
@@ -341,8 +350,9 @@ class SafetySupervisorNode(ShellNode):
         return {"state": s.state.value, "reason": s.reason,
                 "transitions_total": s.transitions_total, "join.fired": self.join.fired,
                 "join.dropped": self.join.dropped, "join.late": self.join.late,
-                "estop": int(self.estop_topic or self.estop_pressed or self.estop_latch),
-                "estop_hardware": int(self.estop_hardware)}
+                "estop": int(self.estop_topic or self.estop_pressed or self.estop_latch
+                             or self.estop_hardware or self.estop_hardware_pressed),
+                "estop_hardware": int(self.estop_hardware or self.estop_hardware_pressed)}
 
 
 def main(args=None) -> int:

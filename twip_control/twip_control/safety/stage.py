@@ -77,7 +77,8 @@ class SafetyStage:
         ages = (_age(t, imu_stamp), _age(t, encoder_stamp), _age(t, force_stamp))
         out = self.supervisor.step(SupervisorInput(
             t=t, pitch=pitch, imu_age=ages[0], encoder_age=ages[1], force_age=ages[2],
-            hands_on=hands, estop=estop, hardware_estop=hardware_estop, arm_request=arm_request, reset_request=reset_request,
+            hands_on=hands, estop=estop, hardware_estop=hardware_estop,
+            arm_request=arm_request, reset_request=reset_request,
             disarm_request=disarm_request, speed=speed))
         if out.motors_enabled and out.outer_loops_enabled:
             v, w = self.limiter.step(v_ff, yaw_rate_ff, self.dt, out.speed_scale,

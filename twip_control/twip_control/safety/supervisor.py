@@ -6,7 +6,8 @@ hands leaving the handrail all have one defined answer each (docs/safety.md), th
 prioritised in one place, and every transition carries its reason so the bag of a run explains
 itself. For an inverted pendulum, motors off means falling: the normal protective stop is a
 *controlled* stop that keeps balancing (IEC 60204-1 category 2, ISO 13482 6.2.3); motors go off
-(category 0) only when balancing is impossible (fallen, or no valid attitude).
+(category 0) only when balancing is impossible (fallen, no valid attitude, or the motor
+controller's hardware e-stop has cut them already).
 
 States::
 
