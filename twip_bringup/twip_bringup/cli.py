@@ -16,6 +16,7 @@ SUBCOMMANDS = [
     "twip_bringup.cmd_topics",
     "twip_bringup.cmd_bag",
     "twip_bringup.cmd_teleop",
+    "twip_bringup.cmd_safety",
     "twip_bringup.cmd_replay",
     "twip_bringup.cmd_analyze",
     "twip_bringup.cmd_launch",

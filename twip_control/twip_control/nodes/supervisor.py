@@ -274,17 +274,25 @@ class SafetySupervisorNode(ShellNode):
         self.estop_hardware_pressed = self.estop_hardware_pressed or asserted
 
     # ------------------------------------------------------------------ services
+    def _decided(self) -> str:
+        """Where a request stands: it acts in the first sample decided after the one named
+        (``twip safety`` waits for that decision)."""
+        return (f"after sample {self.last_stepped // self.period_ns}, state now "
+                f"{self.stage.supervisor.state.value}")
+
     def _request(self, what: str, resp):
         self.requests[what] = True
         resp.success = True
-        resp.message = (f"{what} request queued for the next sample (state now "
-                        f"{self.stage.supervisor.state.value}); outcome on /safety/state")
+        resp.message = (f"{what} request queued for the next sample ({self._decided()}); "
+                        "outcome on /safety/state")
         return resp
 
     def _srv_estop(self, req, resp):
         self.estop_latch = True
         self.get_logger().warning("e-stop service: asserted (latched until ~/release_estop)")
-        resp.success, resp.message = True, "e-stop asserted (latched; ~/release_estop clears it)"
+        resp.success = True
+        resp.message = (f"e-stop asserted (latched; ~/release_estop clears it; "
+                        f"{self._decided()})")
         return resp
 
     def _srv_release(self, req, resp):
@@ -292,7 +300,7 @@ class SafetySupervisorNode(ShellNode):
         resp.success = True
         resp.message = ("e-stop latch released" + (
             "; /safety/estop still asserts it" if self.estop_topic else "") +
-            "; a reset is needed to leave the stop")
+            f"; a reset is needed to leave the stop ({self._decided()})")
         return resp
 
     # ------------------------------------------------------------------ one sample
