@@ -1,4 +1,5 @@
-"""Test subscriber process: print every hand force that arrives, one JSON line per message.
+"""Test subscriber process: print every hand force that arrives, one JSON line per message
+(a Bool topic such as the e-stop: {"key", "data", "recv"}).
 
 Subscribes to the contract's hands_left / hands_right (or --topics KEY...) with the contract QoS
 (a deeper history, below)
@@ -25,6 +26,10 @@ def main() -> int:
 
     def cb(key):
         def f(m):
+            if hasattr(m, "data"):  # std_msgs/Bool (the e-stop): no stamp
+                print(json.dumps({"key": key, "data": bool(m.data), "recv": time.time_ns()}),
+                      flush=True)
+                return
             print(json.dumps({"key": key, "f": m.wrench.force.x,
                               "stamp": m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
                               "recv": time.time_ns()}), flush=True)

@@ -17,6 +17,7 @@ from twip_bringup.cmd_teleop import HandForces, decode_keys
 
 def test_key_decoding_and_force_rules():
     assert decode_keys("w\x1b[D\x1bOCq") == (["up", "left", "right", "quit"], "")
+    assert decode_keys("eE") == (["estop", "estop"], "")
     acts, rest = decode_keys("s\x1b[")  # arrow cut between two reads
     assert acts == ["down"] and rest == "\x1b["
     assert decode_keys(rest + "A") == (["up"], "")
@@ -34,7 +35,8 @@ def test_key_decoding_and_force_rules():
 
 @pytest.fixture
 def listener():
-    lis = JsonLines([PY, str(HERE / "hands_listener.py")])
+    lis = JsonLines([PY, str(HERE / "hands_listener.py"), "--topics", "hands_left", "hands_right",
+                     "estop"])
     wait_for(lambda: lis.snapshot(), what="listener ready")
     yield lis
     lis.stop()
@@ -71,6 +73,14 @@ def test_teleop_in_a_pty_drives_the_hand_topics(listener):
         expect(0.0, 0.0, "let go")
         os.write(master, b"s")
         expect(-2.0, -2.0, "pull")
+
+        def estops():
+            return [it["data"] for it in listener.snapshot() if it.get("key") == "estop"]
+        assert estops() == []  # only on a change, never at the steady rate
+        os.write(master, b"e")
+        wait_for(lambda: estops() == [True], what=f"the e-stop asserted, got {estops()}")
+        os.write(master, b"e")
+        wait_for(lambda: estops() == [True, False], what=f"the e-stop released, got {estops()}")
         os.write(master, b"q")
         assert proc.wait(timeout=15) == 0
     finally:
@@ -82,6 +92,7 @@ def test_teleop_in_a_pty_drives_the_hand_topics(listener):
     # the status line showed the forces
     text = "".join(screen)
     assert re.search(r"F_l\s+\+7\.0 N\s+F_r\s+\+5\.0 N", text), text[-400:]
+    assert "E-STOP  [arrows" in text, text[-400:]
     # a steady rate: stamps of the left hand 20 ms apart while keys were pressed
     st = np.array([it["stamp"] for it in listener.snapshot() if it.get("key") == "hands_left"])
     dt = np.diff(st) / 1e6

@@ -10,8 +10,12 @@ Keys (a plain terminal or tmux; termios cbreak mode, no curses):
   Left / a / h    more force on the right grip: F_r - F_l += step  (T = (F_r - F_l) d, Eq. 33)
   Right / d / l   more force on the left grip:  F_r - F_l -= step
   space           let go (both forces 0)
-  q / Ctrl-C      quit (publishes a final let-go first)
-The status line shows F_l, F_r, their sum F (Eq. 32 before its 2 N dead zone) and F_r - F_l.
+  e               e-stop: assert / release /safety/estop (a level: the supervisor's controlled
+                  stop, category 2; after the release `twip safety reset` resumes)
+  q / Ctrl-C      quit (publishes a final let-go first; an asserted e-stop stays asserted)
+The status line shows F_l, F_r, their sum F (Eq. 32 before its 2 N dead zone), F_r - F_l and
+E-STOP while asserted. The e-stop is published when it changes, not at the steady rate, so it
+never overrides another station's e-stop.
 
 Why a steady rate rather than on key press: the plant simulator holds the latest force, and a
 steady stream makes a dead operator station visible (watchdogs see the stream stop).
@@ -29,7 +33,7 @@ import tty
 ARROWS = {"A": "up", "B": "down", "C": "right", "D": "left"}
 KEYS = {"w": "up", "k": "up", "s": "down", "j": "down", "a": "left", "h": "left",
         "d": "right", "l": "right", " ": "release", "q": "quit", "Q": "quit", "\x03": "quit",
-        "\x04": "quit"}
+        "\x04": "quit", "e": "estop", "E": "estop"}
 
 
 def decode_keys(buf: str) -> tuple[list[str], str]:
@@ -101,10 +105,11 @@ class HandForces:
         if max(abs(push - diff / 2), abs(push + diff / 2)) <= self.max_force + 1e-9:
             self.push, self.diff = push, diff
 
-    def status(self) -> str:
+    def status(self, estop: bool = False) -> str:
         total = self.left + self.right
         return (f"F_l {self.left:+6.1f} N  F_r {self.right:+6.1f} N  |  F {total:+6.1f} N  "
-                f"F_r-F_l {self.diff:+6.1f} N   [arrows/wasd, space=let go, q=quit]")
+                f"F_r-F_l {self.diff:+6.1f} N  {'E-STOP  ' if estop else ''}"
+                "[arrows/wasd, space=let go, e=e-stop, q=quit]")
 
 
 def add_parser(sub):
@@ -148,6 +153,7 @@ def run(args) -> int:
     from geometry_msgs.msg import WrenchStamped
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Bool
 
     from twip_msgs_py import contract
     from twip_msgs_py.qos import qos_profile
@@ -159,6 +165,9 @@ def run(args) -> int:
              (contract.topic("hands_right"), lambda: hands.right)]
     pubs = [(node.create_publisher(WrenchStamped, t.name, qos_profile(t)), t.frame_id, f)
             for t, f in sides]
+    te = contract.topic("estop")
+    pub_estop = node.create_publisher(Bool, te.name, qos_profile(te))
+    estop = False
 
     def publish():
         stamp = node.get_clock().now().to_msg()
@@ -192,14 +201,17 @@ def run(args) -> int:
             if not data:
                 break  # terminal closed
             actions, pending = decode_keys(pending + data.decode(errors="ignore"))
-            if "quit" in actions:
+            quit_ = "quit" in actions
+            if quit_:
                 actions = actions[:actions.index("quit")]
-                for a in actions:
-                    hands.apply(a)
-                break
             for a in actions:
+                if a == "estop":
+                    estop = not estop
+                    pub_estop.publish(Bool(data=estop))
                 hands.apply(a)
-            out.write("\r\x1b[K" + hands.status())
+            if quit_:
+                break
+            out.write("\r\x1b[K" + hands.status(estop))
             out.flush()
     except KeyboardInterrupt:
         pass
@@ -207,9 +219,12 @@ def run(args) -> int:
         termios.tcsetattr(fd, termios.TCSADRAIN, old)
         hands.apply("release")
         publish()
-        for pub, _, _ in pubs:
+        for pub in [p for p, _, _ in pubs] + [pub_estop]:
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
-        out.write("\r\x1b[K" + hands.status() + "\n")
+        out.write("\r\x1b[K" + hands.status(estop) + "\n")
+        if estop:
+            out.write(f"e-stop still asserted on {te.name}: release it (e in a new teleop, "
+                      "twice) before `twip safety reset`\n")
         out.flush()
         node.destroy_node()
         rclpy.shutdown()
