@@ -7,6 +7,8 @@ calls the service, waits for the decision that carried the request out and print
 import signal
 import subprocess
 import sys
+import threading
+import time
 
 import pytest
 
@@ -36,24 +38,36 @@ def test_state_and_requests_print_their_outcome():
         # --follow beside the requests below, stopped by Ctrl-C at the end
         follow = subprocess.Popen([*TWIP, "--follow", "--timeout", "20"],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        rc, out, err = _twip(op, "state")
-        assert rc == 0 and out.startswith("state: idle (motors off, outer loops off)"), err
-        assert "e-stop released" in out
-        rc, out, err = _twip(op, "arm")
-        assert (rc, out.strip().split(" (sample")[0]) == (0, "arm: idle -> armed: arm request"), \
-            (out, err)
-        op.run(6)  # upright: engages after 5 samples
-        rc, out, err = _twip(op, "estop")
-        assert rc == 0 and "estop: balancing -> protective_stop: e-stop" in out, (out, err)
-        rc, out, err = _twip(op, "reset")
-        assert rc == 1 and "reset: reset refused: e-stop still asserted" in out, (out, err)
-        # (release-estop and the reset after it take the same path: not run, for the time)
-        op.run(2)
-        follow.send_signal(signal.SIGINT)
-        out, err = follow.communicate(timeout=30)
-    assert follow.returncode == 130, (out, err)
-    lines = out.splitlines()
-    assert lines[0].startswith("state: idle"), out
+        lines = []
+        reader = threading.Thread(target=lambda: lines.extend(follow.stdout), daemon=True)
+        reader.start()
+        try:
+            t0 = time.monotonic()
+            while len(lines) < 3:  # its first decision (the state block) before any request
+                assert follow.poll() is None and time.monotonic() - t0 < 30, "no --follow"
+                op.step()
+            rc, out, err = _twip(op, "arm")
+            assert (rc, out.strip().split(" (sample")[0]) == \
+                (0, "arm: idle -> armed: arm request"), (out, err)
+            op.run(6)  # upright: engages after 5 samples
+            rc, out, err = _twip(op, "estop")
+            assert rc == 0 and "estop: balancing -> protective_stop: e-stop" in out, (out, err)
+            rc, out, err = _twip(op, "reset")
+            assert rc == 1 and "reset: reset refused: e-stop still asserted" in out, (out, err)
+            # (release-estop and the reset after it take the same path: not run, for the time)
+            op.run(2)
+            follow.send_signal(signal.SIGINT)
+            follow.wait(timeout=30)
+        finally:
+            if follow.poll() is None:
+                follow.kill()
+                follow.wait()
+            reader.join(timeout=10)
+    out = "".join(lines)
+    assert follow.returncode == 130, (out, follow.stderr.read())
+    lines = out.splitlines()  # the decision it found first (`twip safety state`), then events
+    assert lines[0].startswith("state: idle (motors off, outer loops off)"), out
+    assert "e-stop released" in lines[1] and lines[2].startswith("walk command: 0.000 m/s"), out
     events = [ln.split(": ", 1)[1] for ln in lines[3:]]
     assert events == ["idle -> armed: arm request",
                       "armed -> balancing: upright within engage_angle_deg 5 for 5 samples",
