@@ -55,6 +55,11 @@ class Operator:
     def spin(self, t=0.02):
         self.ex.spin_once(timeout_sec=t)
 
+    def spin_for(self, seconds):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < seconds:
+            self.spin()
+
     def wait(self, cond, what, timeout=15.0):
         t0 = time.monotonic()
         while not cond():

@@ -98,9 +98,7 @@ def test_estop_topic_and_service_controlled_stop_reset_refused_while_asserted(op
     # a press shorter than a sample: asserted and released before the next sample is decided
     op.estop(True)
     op.estop(False)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 0.3:  # both messages reach the supervisor meanwhile
-        op.spin()
+    op.spin_for(0.3)  # both messages reach the supervisor meanwhile
     s = op.run(1)[0]
     assert s["state"] == "protective_stop" and s["estop"] is True, s
     assert op.run(1)[0]["estop"] is False  # the press counted once
@@ -128,9 +126,7 @@ def test_hardware_estop_stops_with_the_motors_off_until_released_reset_and_rearm
     # has cut the motors too: it stops
     op.hardware_estop(True)
     op.hardware_estop(False)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 0.3:  # both messages reach the supervisor meanwhile
-        op.spin()
+    op.spin_for(0.3)  # both messages reach the supervisor meanwhile
     s = op.run(1)[0]
     assert s["state"] == "protective_stop" and s["stop_category"] == 0, s
     assert s["estop_hardware"] is True and op.run(1)[0]["estop_hardware"] is False
