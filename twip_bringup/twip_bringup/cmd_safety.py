@@ -31,7 +31,11 @@ _AFTER = re.compile(r"after sample (-?\d+)")
 def add_parser(sub) -> None:
     p = sub.add_parser("safety", help="the safety supervisor's state; arm, disarm, reset, "
                        "e-stop (its services, with their outcome)",
-                       description=__doc__.split("\n\n")[1])
+                       description="The safety supervisor's newest decision (state, motors, "
+                       "stop category, e-stops, walk command, input ages), or one of its "
+                       "requests and what the supervisor did with it (the transition, or the "
+                       "refusal and its reason). Exit status: 0 done or nothing to change, 1 "
+                       "refused or no answer within --timeout.")
     p.add_argument("action", nargs="?", default="state", choices=ACTIONS,
                    help="state (default): print the newest decision; the others call the "
                         "supervisor's service and print the outcome")
