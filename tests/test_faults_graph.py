@@ -306,6 +306,31 @@ def test_encoders_lost_while_walking_degraded_balance_and_a_controlled_stop(tmp_
     assert int(diag["wheels.missing"]) >= 75, diag
 
 
+def test_hardware_estop_cuts_the_motors_the_supervisor_stops_and_the_loops_hold(tmp_path):
+    """The MCU's hardware e-stop input asserted at 5 s while walking, released at 5.5 s
+    (plant_sim's ``estop`` fault: 0 V reaches the motors, /safety/hardware_estop as mcu_bridge
+    publishes it): the supervisor's category-0 stop from the next decision, latched after the
+    release (no reset), the mixer's 0 V from then on, so the cascade and the steering hold
+    their loops; the robot, unpowered, tips over onto the floor."""
+    at, end = 5.0, 5.5
+    rec, info, trans, bag, died, logs = _run(
+        tmp_path, "walk_assist", 6.5, [{"kind": "estop", "target": "mcu", "t0": at,
+                                        "t1": end}], record=True)
+    assert died is None, died
+    stop = [x for x in trans if x[2] == "protective_stop"]
+    assert stop and "hardware e-stop" in stop[0][3] and at <= stop[0][0] <= at + 2 * DT, trans
+    assert trans[-1][2] == "protective_stop", trans  # latched after the release
+    t = rec["t"]
+    assert float(np.interp(at, t, rec["v"])) > 0.3  # walking when the input was asserted
+    gated = t >= stop[0][0]
+    assert np.all(rec["v_left"][gated] == 0.0) and np.all(rec["v_right"][gated] == 0.0)
+    assert np.max(np.abs(np.degrees(rec["psi"][t >= end + 0.5]))) > 25.0  # motors cut: falls
+    diag = _diag_last(_bag(bag)[contract.topic("diagnostics").name], "cascade")
+    assert int(diag["loops.held"]) >= int(np.sum(gated)) - 3, (diag, int(np.sum(gated)))
+    assert any("fault estop: the MCU's hardware e-stop input asserted at t=5.000 s" in line
+               for line in logs), logs[-20:]
+
+
 # ------------------------------------------------------------------ IMU dropout: motors off
 def test_imu_dropout_turns_the_motors_off_within_three_control_periods(tmp_path):
     t0, t1 = 1.5, 1.75  # 10 samples without IMU; it comes back, the stop stays latched
@@ -438,6 +463,8 @@ def test_fault_program_applies_each_kind_only_in_its_window_and_refuses_bad_spec
     hold = FaultProgram.from_spec([{"kind": "pause", "target": "clock", "t0": 2.0, "t1": 2.01,
                                      "value": 3.0}])
     assert (hold.pause(1.975), hold.pause(2.0), hold.pause(2.025)) == (0.0, 3.0, 0.0)
+    cut = FaultProgram.from_spec([{"kind": "estop", "target": "mcu", "t0": 5.0, "t1": 5.5}])
+    assert [cut.estop(t) for t in (4.975, 5.0, 5.475, 5.5)] == [False, True, True, False]
     assert not FaultProgram.from_spec("")
     f = tmp_path / "faults.yaml"
     f.write_text("- {kind: dropout, target: encoders, t0: 1.0, t1: 2.0}\n")
@@ -454,6 +481,7 @@ def test_fault_program_applies_each_kind_only_in_its_window_and_refuses_bad_spec
                       ('[{"kind": "dropout", "target": "handrail_left", "t0": 0, "t1": 1}]',
                        "target"),
                       ('[{"kind": "dropout", "target": "imu", "t0": 0, "t1": 1, "x": 1}]', "x"),
+                      ('[{"kind": "estop", "target": "imu", "t0": 0, "t1": 1}]', "target"),
                       ("no/such/file.yaml", "file")):
         with pytest.raises(FaultError, match=word):
             FaultProgram.from_spec(bad)

@@ -68,7 +68,7 @@ def _one(awaited, outputs, **kw) -> Role:
 
 ROLES = {
     "plant_sim": _one(("device_motor_cmd",), PLANT_OUTPUTS, newest=("cascade_state", "diagnostics"),
-                      sim_time=False, events=("goal",)),
+                      sim_time=False, events=("goal", "hardware_estop")),
     "imu_driver": _one(("device_imu",), ("imu",)),
     "encoder_driver": _one(("device_encoders",), ("joint_states",)),
     "force_driver": _one(("device_handrail",), ("handrail_left", "handrail_right")),

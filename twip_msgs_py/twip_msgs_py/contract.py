@@ -141,7 +141,7 @@ _TOPICS = [
           "reset refused until released."),
     Topic("hardware_estop", "/safety/hardware_estop", "std_msgs/msg/Bool", LATCHED, "",
           "data: true = the motor controller's e-stop input asserted (its outputs are zero)",
-          None, "mcu_bridge", "The MCU's hardware e-stop input (status bit 2, docs/protocol.md), "
+          None, "mcu_bridge (plant_sim in simulation)", "The MCU's hardware e-stop input (status bit 2, docs/protocol.md), "
           "published when it changes: a motors-off protective stop (category 0) while asserted; "
           "reset and arm refused until released."),
     Topic("diagnostics", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", COMMAND, "",

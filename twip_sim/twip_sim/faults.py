@@ -16,6 +16,9 @@ Kinds (``target``: ``imu``, ``encoders`` or ``handrail``; active for ``t0 <= t <
 - ``unplug`` (``handrail``: both grips; ``handrail_left`` / ``handrail_right``: one): the FSR ADC
   channel reads ``value`` counts (default 0: the divider's pull-down once the sensor is
   unplugged).
+- ``estop`` (mcu): the motor controller's hardware e-stop input is asserted: its H-bridges drive
+  0 V whatever is commanded, and plant_sim publishes the input on /safety/hardware_estop as
+  mcu_bridge does on the robot (at the first sample and at each change).
 - ``pause`` (clock): plant_sim holds each sample of the window for ``value`` wall seconds before
   publishing it, logging ``fault pause: ...`` first. Sim time stands still meanwhile, so a test
   can act on the graph (SIGKILL a node) at a known sample whatever the machine's speed.
@@ -33,7 +36,8 @@ from typing import Iterable, Optional, Sequence
 
 TARGETS = ("imu", "encoders", "handrail")
 KINDS = {"dropout": TARGETS, "delay": TARGETS, "bias": ("imu",), "glitch": ("encoders",),
-         "unplug": ("handrail", "handrail_left", "handrail_right"), "pause": ("clock",)}
+         "unplug": ("handrail", "handrail_left", "handrail_right"), "pause": ("clock",),
+         "estop": ("mcu",)}
 MAX_DELAY_S = 0.5  # wall s: beyond this a lockstep sample would hit plant_sim's deadline anyway
 MAX_PAUSE_S = 60.0  # wall s per held sample
 
@@ -151,6 +155,10 @@ class FaultProgram:
         """Wall seconds to hold the sample at t before it is published (0: none)."""
         f = self._active("pause", "clock", t)
         return f.value if f else 0.0
+
+    def estop(self, t: float) -> bool:
+        """Whether the MCU's hardware e-stop input is asserted at sample time t."""
+        return self._active("estop", "mcu", t) is not None
 
     def imu(self, t: float, orientation: Sequence[float]) -> tuple:
         """The quaternion (x, y, z, w) with the pitch bias of an active ``bias`` fault."""

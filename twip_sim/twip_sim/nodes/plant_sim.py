@@ -20,7 +20,9 @@ Modes:
 A sample without its own command re-applies the last fresh one only while it is younger than
 ``command_timeout_s`` (sim time), then 0 V: the MCU firmware's 100 ms watchdog
 (docs/protocol.md), so a dead mixer never leaves the last voltage on. ``faults`` (a program of
-twip_sim.faults) drops, delays or alters the device readings (the fault-injection tests).
+twip_sim.faults) drops, delays or alters the device readings (the fault-injection tests); its
+``estop`` kind asserts the MCU's hardware e-stop input: 0 V reaches the motors whatever is
+commanded, and the input is published on /safety/hardware_estop as mcu_bridge does.
 
 Sample 0 goes out only when every node of ``wait_for`` has reported on /diagnostics that all its
 endpoints are matched, so discovery never costs a sample. At the end the per-sample record (the
@@ -39,6 +41,7 @@ import time
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from std_msgs.msg import Bool
 
 from twip_msgs_py import convert as cv
 from twip_msgs_py.node_tools import ParamSpec, ShellNode, build_core, declare_tree, run_node
@@ -140,6 +143,9 @@ class PlantSim(ShellNode):
         self.pub_hand = self.publisher("device_handrail")
         self.pub_truth = self.publisher("ground_truth", required=False)
         self.pub_goal = self.publisher("goal", required=self.sc.goal is not None)
+        # the MCU's hardware e-stop input, as mcu_bridge publishes it (latched, on a change)
+        self.pub_hw_estop = self.publisher("hardware_estop", required=False)
+        self.hw_estop = None
         self.subscribe("device_motor_cmd", cv.motor_cmd_from_msg, self._on_cmd, check_age=False)
         self.subscribe("cascade_state", cv.cascade_state_from_msg, self._on_state,
                        check_age=False, required=False)
@@ -249,6 +255,13 @@ class PlantSim(ShellNode):
             if not self.pub_goal.wait_for_all_acked(Duration(seconds=5.0)):
                 self.get_logger().error("goal not acknowledged by every subscriber in 5 s")
             self.t_instant += time.perf_counter() - t_wait  # sim time stood still meanwhile
+        estop = bool(self.faults) and self.faults.estop(t)
+        if estop != self.hw_estop:  # before the readings: the supervisor decides k with it
+            self.hw_estop = estop
+            self.pub_hw_estop.publish(Bool(data=estop))
+            if estop:
+                self.get_logger().warning(f"fault estop: the MCU's hardware e-stop input "
+                                          f"asserted at t={t:.3f} s: 0 V to the motors")
         tr = core.truth()
         dev = core.sample(k)
         self.cmd_for_k = None
@@ -382,6 +395,9 @@ class PlantSim(ShellNode):
         self.rec.set_many(k, {"v_left": vl, "v_right": vr, "cmd_fresh": 1.0 if fresh else 0.0,
                               "applied_delay_s": self.core.delay if delay_s is None else delay_s})
         self.last_cmd = (vl, vr)
+        if self.hw_estop:  # the H-bridges are cut: the command reaches no motor
+            self.count("fault.estop_zeroed")
+            vl, vr = 0.0, 0.0
         self.core.apply_and_advance(vl, vr, delay_s)
         self.k += 1
         self.tick_diagnostics(cv.sample_stamp_ns(k, self.period_ns))
