@@ -311,7 +311,8 @@ def test_hardware_estop_cuts_the_motors_the_supervisor_stops_and_the_loops_hold(
     (plant_sim's ``estop`` fault: 0 V reaches the motors, /safety/hardware_estop as mcu_bridge
     publishes it): the supervisor's category-0 stop from the next decision, latched after the
     release (no reset), the mixer's 0 V from then on, so the cascade and the steering hold
-    their loops; the robot, unpowered, tips over onto the floor."""
+    their loops; the robot, unpowered, tips over onto the floor (``fallen``, "with the motors
+    off")."""
     at, end = 5.0, 5.5
     rec, info, trans, bag, died, logs = _run(
         tmp_path, "walk_assist", 6.5, [{"kind": "estop", "target": "mcu", "t0": at,
@@ -319,7 +320,9 @@ def test_hardware_estop_cuts_the_motors_the_supervisor_stops_and_the_loops_hold(
     assert died is None, died
     stop = [x for x in trans if x[2] == "protective_stop"]
     assert stop and "hardware e-stop" in stop[0][3] and at <= stop[0][0] <= at + 2 * DT, trans
-    assert trans[-1][2] == "protective_stop", trans  # latched after the release
+    # latched after the release (no reset); the unpowered robot tips over and that is said
+    assert [x[2] for x in trans[-2:]] == ["protective_stop", "fallen"], trans
+    assert trans[-1][3].startswith("fall with the motors off (hardware e-stop"), trans
     t = rec["t"]
     assert float(np.interp(at, t, rec["v"])) > 0.3  # walking when the input was asserted
     gated = t >= stop[0][0]

@@ -299,6 +299,20 @@ def test_hardware_estop_comes_before_stale_imu_and_the_software_estop():
     assert out.refused == "reset refused: e-stop and hardware e-stop still asserted"
 
 
+def test_a_fall_after_a_motors_off_stop_is_recorded_as_fallen():
+    for hw in (True, False):  # the hardware e-stop, a stale-IMU stop
+        r = Rig()
+        r.to(State.WALKING)
+        cut = {"hardware_estop": True} if hw else {"imu_age": 1.0}
+        assert r.step(**cut).stop_category == STOP_POWER_OFF
+        if not hw:  # a stale IMU says nothing of the pitch: no verdict on it
+            assert r.step(imu_age=1.0, pitch=40 * DEG).state is State.PROTECTIVE_STOP
+        out = r.step(pitch=40 * DEG, hardware_estop=hw)
+        assert out.state is State.FALLEN and not out.motors_enabled, out
+        assert out.reason.startswith("fall with the motors off (") and "40.0 deg" in out.reason
+        assert r.step(pitch=40 * DEG, reset_request=True).state is State.IDLE  # as from the stop
+
+
 def test_hardware_estop_while_armed_disarms_and_a_fall_still_wins():
     r = Rig()
     r.step(arm_request=True)

@@ -16,6 +16,7 @@ States::
     any motors-on state --e-stop / stale encoders--> protective_stop (category 2, balancing)
     any motors-on state --stale IMU / hardware e-stop--> protective_stop (category 0, motors off)
     any motors-on state, and armed --|pitch| > fall angle--> fallen (motors off)
+    protective_stop(0) --|pitch| > fall angle--> fallen (the unpowered robot tipped over)
     fallen / protective_stop(0) --reset--> idle;  protective_stop(2) --reset--> holding
 
 Pure core: no rclpy, no clock. The caller passes sample time, ages and flags (SupervisorInput).
@@ -286,7 +287,13 @@ class SafetySupervisor:
             elif u.arm_request:
                 refused = f"arm refused in state {s.value}: already engaged"
         elif s in (State.FALLEN, State.PROTECTIVE_STOP):  # latched, motors off
-            if u.reset_request:
+            if s is State.PROTECTIVE_STOP and imu_fresh and abs(u.pitch) > self._fall:
+                # unpowered (a hardware e-stop, a stale-IMU stop) the robot tips over: say
+                # so, so that the bag explains where it ended; the reset is the same
+                self._go(t, State.FALLEN, f"fall with the motors off ({self.reason}): |pitch| "
+                         f"{math.degrees(abs(u.pitch)):.1f} deg > fall_angle_deg "
+                         f"{p.fall_angle_deg:g}", STOP_POWER_OFF)
+            elif u.reset_request:
                 if u.estop or u.hardware_estop:
                     refused = f"reset refused: {_which_estop(u)} still asserted"
                 else:
