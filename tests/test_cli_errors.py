@@ -59,6 +59,19 @@ def test_out_of_range_values_are_refused_naming_option_and_value(argv, option, v
     assert "Traceback" not in err
 
 
+def test_launch_refuses_a_bad_fault_program_naming_the_field(tmp_path, capsys):
+    for spec, words in (('[{"kind": "melt", "target": "imu", "t0": 0, "t1": 1}]', "kind='melt'"),
+                        ('[{"kind": "estop", "target": "imu", "t0": 0, "t1": 1}]',
+                         "target='imu'"),
+                        (str(tmp_path / "none.yaml"), "neither a JSON list nor a file")):
+        rc, err = _run(["launch", "--faults", spec], capsys)
+        assert rc == 2 and "--faults" in err and words in err, err
+    f = tmp_path / "f.yaml"
+    f.write_text("- {kind: estop, target: mcu, t0: 1, t1: 2}\n")
+    from twip_bringup.cmd_launch import fault_spec
+    assert fault_spec(str(f)) == str(f.resolve()) and fault_spec(" [] ") == "[]"
+
+
 def test_launch_refuses_a_duration_too_short_for_metrics_naming_the_minimum(capsys):
     """Below one control period plant_sim runs 1 sample and the summary has no metrics: refused
     at parse time, before any node starts, naming the minimum (0 still means the scenario's)."""

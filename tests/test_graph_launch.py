@@ -37,11 +37,15 @@ def _procs_with_mark(mark):
 
 def test_launch_records_and_prints_the_table2_summary(tmp_path):
     run_dir = tmp_path / "demo"
+    # with a fault program for plant_sim: the MCU's hardware e-stop for the last 0.1 s
     p = subprocess.run(_twip("launch", "--scenario", "position_hold", "--duration", "2",
-                             "--record", str(run_dir)), capture_output=True, text=True,
-                       timeout=120)
+                             "--record", str(run_dir), "--faults",
+                             '[{"kind": "estop", "target": "mcu", "t0": 1.9, "t1": 5}]'),
+                       capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     out = p.stdout
+    assert "[plant_sim] [WARN] fault estop: the MCU's hardware e-stop input asserted at " \
+        "t=1.900 s" in out and "-> protective_stop: hardware e-stop" in out, out[-3000:]
     assert "| pitch psi" in out and "| position P" in out
     assert "[plant_sim]" in out and "[mixer]" in out  # node logs, prefixed
     assert (run_dir / "bag" / "metadata.yaml").is_file()

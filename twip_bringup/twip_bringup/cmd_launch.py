@@ -45,8 +45,29 @@ def add_parser(sub):
                    help="sim (default): plant_sim publishes the device topics; emulated: the "
                         "plant behind emulated BNO055 and MCU devices on pseudo-terminals, read "
                         "by the serial bridges (twip_drivers.emulated_graph, docs/devices.md)")
+    p.add_argument("--faults", type=fault_spec, default="", metavar="SPEC",
+                   help="plant_sim's fault program (twip_sim.faults, docs/safety.md): JSON text "
+                        "of a list such as '[{\"kind\": \"estop\", \"target\": \"mcu\", "
+                        "\"t0\": 5, \"t1\": 5.5}]', or a .json/.yaml file of one; kinds dropout, "
+                        "delay, bias, glitch, unplug, pause, estop")
     p.add_argument("--quiet", action="store_true", help="do not forward node logs")
     p.set_defaults(func=run)
+
+
+def fault_spec(text: str) -> str:
+    """A fault program plant_sim will accept (checked here, so a bad one is exit 2 before the
+    graph starts, naming the field); a file is passed on by its absolute path."""
+    import argparse
+
+    from twip_sim.faults import FaultError, FaultProgram
+    try:
+        FaultProgram.from_spec(text)
+    except FaultError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    stripped = text.strip()
+    if stripped and not stripped.startswith("["):
+        return str(pathlib.Path(stripped).resolve())
+    return stripped
 
 
 # What a twip run folder holds (launcher.run_graph, plant_sim's record, the recorder, the plots
@@ -217,7 +238,9 @@ def run(args) -> int:
         try:
             res = L.run_graph(args.scenario, args.mode, seed=args.seed, run_dir=run_dir,
                               record_bag=bool(args.record), duration_s=args.duration, log=log,
-                              backend=args.backend)
+                              backend=args.backend,
+                              node_overrides={"plant_sim": {"faults": args.faults}}
+                              if args.faults else None)
             print(f"graph up in {res.startup_s:.2f} s; run took {res.wall_s:.2f} s")
         except KeyboardInterrupt:
             interrupted = True
