@@ -60,16 +60,22 @@ def test_out_of_range_values_are_refused_naming_option_and_value(argv, option, v
 
 
 def test_launch_refuses_a_bad_fault_program_naming_the_field(tmp_path, capsys):
+    (tmp_path / "bad.yaml").write_text("- {kind: estop, target: [\n")
+    (tmp_path / "bad.json").write_text("[{")
     for spec, words in (('[{"kind": "melt", "target": "imu", "t0": 0, "t1": 1}]', "kind='melt'"),
                         ('[{"kind": "estop", "target": "imu", "t0": 0, "t1": 1}]',
                          "target='imu'"),
-                        (str(tmp_path / "none.yaml"), "neither a JSON list nor a file")):
+                        (str(tmp_path / "none.yaml"), "neither a JSON list nor a file"),
+                        (str(tmp_path / "bad.yaml"), "not valid YAML"),
+                        (str(tmp_path / "bad.json"), "not valid JSON")):
         rc, err = _run(["launch", "--faults", spec], capsys)
         assert rc == 2 and "--faults" in err and words in err, err
     f = tmp_path / "f.yaml"
     f.write_text("- {kind: estop, target: mcu, t0: 1, t1: 2}\n")
     from twip_bringup.cmd_launch import fault_spec
     assert fault_spec(str(f)) == str(f.resolve()) and fault_spec(" [] ") == "[]"
+    rc, err = _run(["launch", "--backend", "emulated", "--faults", str(f)], capsys)
+    assert rc == 2 and "an estop fault with --backend emulated" in err, err
 
 
 def test_launch_refuses_a_duration_too_short_for_metrics_naming_the_minimum(capsys):

@@ -55,7 +55,10 @@ def test_state_and_requests_print_their_outcome():
             rc, out, err = _twip(op, "reset")
             assert rc == 1 and "reset: reset refused: e-stop still asserted" in out, (out, err)
             # (release-estop and the reset after it take the same path: not run, for the time)
-            op.run(2)
+            t0 = time.monotonic()
+            while not any("reset refused" in ln for ln in lines):  # --follow saw it too
+                assert time.monotonic() - t0 < 30, "".join(lines)
+                op.step()
             follow.send_signal(signal.SIGINT)
             follow.wait(timeout=30)
         finally:
@@ -102,7 +105,9 @@ def test_outcome_texts():
     assert cmd_safety.transition_line(d) == "t = 0.200 s (sample 8): idle -> armed: arm request"
     assert cmd_safety.outcome("release-estop", {**d, "transitions": "",
                                                 "state": "protective_stop"})[0].startswith(
-        "release-estop: released; state protective_stop until a reset")
+        "release-estop: the service latch released; state protective_stop until a reset")
+    assert "but /safety/estop still asserts the e-stop; state idle (" in cmd_safety.outcome(
+        "release-estop", {**d, "transitions": "", "state": "idle", "estop_topic": True})[0]
     text = cmd_safety.describe({**d, "motors_enabled": True, "outer_loops_enabled": True,
                                 "stop_category": 2, "estop_latch": True, "estop_hardware": True,
                                 "imu_age_s": 0.025, "encoder_age_s": float("inf")})

@@ -328,15 +328,22 @@ def test_hardware_estop_cuts_the_motors_the_supervisor_stops_and_the_loops_hold(
     gated = t >= stop[0][0]
     assert np.all(rec["v_left"][gated] == 0.0) and np.all(rec["v_right"][gated] == 0.0)
     assert np.max(np.abs(np.degrees(rec["psi"][t >= end + 0.5]))) > 25.0  # motors cut: falls
-    diag = _diag_last(_bag(bag)[contract.topic("diagnostics").name], "cascade")
+    topics = _bag(bag)
+    diag = _diag_last(topics[contract.topic("diagnostics").name], "cascade")
     assert int(diag["loops.held"]) >= int(np.sum(gated)) - 3, (diag, int(np.sum(gated)))
+    # plant_sim's H-bridges drove 0 V in every sample of the window, whatever came
+    plant = _diag_last(topics[contract.topic("diagnostics").name], "plant_sim")
+    assert int(plant["fault.estop_zeroed"]) == round((end - at) / DT), plant
+    assert [m.data for _, m in topics[contract.topic("hardware_estop").name]] == \
+        [False, True, False]
     assert any("fault estop: the MCU's hardware e-stop input asserted at t=5.000 s" in line
                for line in logs), logs[-20:]
 
 
 # ------------------------------------------------------------------ IMU dropout: motors off
 def test_imu_dropout_turns_the_motors_off_within_three_control_periods(tmp_path):
-    t0, t1 = 1.5, 1.75  # 10 samples without IMU; it comes back, the stop stays latched
+    t0, t1 = 1.5, 1.75  # 10 samples without IMU; it comes back, the stop stays latched (as
+    # `fallen` once the IMU shows the unpowered robot past the fall angle: motors off either way)
     rec, info, trans, bag, died, _ = _run(
         tmp_path, "walk_assist", 4.0, [{"kind": "dropout", "target": "imu", "t0": t0,
                                         "t1": t1}])
@@ -351,6 +358,9 @@ def test_imu_dropout_turns_the_motors_off_within_three_control_periods(tmp_path)
     # controllers run again once the IMU is back at t1, the mixer keeps the motors off
     stop = [x for x in trans if x[2] == "protective_stop"]
     assert stop and "stale IMU" in stop[0][3] and stop[0][0] <= t0 + 3 * DT + 1e-9, trans
+    after = [x for x in trans if x[0] > stop[0][0]]  # no reset: at most the fall is said
+    assert all(x[2] == "fallen" and x[3].startswith("fall with the motors off (stale IMU")
+               for x in after), trans
     assert np.all(np.isfinite(rec["psi_ref"][t > t1 + 0.05]))  # the cascade computes again
     # with the motors off the robot falls and then lies on the floor (plant_sim's floor
     # contact, config/sim.yaml floor_contact_deg), not swinging through it

@@ -313,6 +313,20 @@ def test_a_fall_after_a_motors_off_stop_is_recorded_as_fallen():
         assert r.step(pitch=40 * DEG, reset_request=True).state is State.IDLE  # as from the stop
 
 
+def test_a_request_no_rule_answers_is_said_not_dropped():
+    r = Rig()
+    r.to(State.BALANCING)
+    out = r.step(reset_request=True)  # nothing to reset
+    assert out.state is State.BALANCING
+    assert out.refused == "reset request not acted on in state balancing"
+    r.step(hardware_estop=True)
+    out = r.step(pitch=40 * DEG, reset_request=True)  # the fall is decided first
+    assert out.state is State.FALLEN
+    assert out.refused == ("reset request not acted on in state protective_stop "
+                           "(protective_stop -> fallen first)")
+    assert r.step(reset_request=True).state is State.IDLE and r.step().refused == ""
+
+
 def test_hardware_estop_while_armed_disarms_and_a_fall_still_wins():
     r = Rig()
     r.step(arm_request=True)

@@ -17,7 +17,7 @@ from twip_bringup.cmd_teleop import HandForces, decode_keys
 
 def test_key_decoding_and_force_rules():
     assert decode_keys("w\x1b[D\x1bOCq") == (["up", "left", "right", "quit"], "")
-    assert decode_keys("eE") == (["estop", "estop"], "")
+    assert decode_keys("eer") == (["estop", "estop", "estop_release"], "")
     acts, rest = decode_keys("s\x1b[")  # arrow cut between two reads
     assert acts == ["down"] and rest == "\x1b["
     assert decode_keys(rest + "A") == (["up"], "")
@@ -77,9 +77,9 @@ def test_teleop_in_a_pty_drives_the_hand_topics(listener):
         def estops():
             return [it["data"] for it in listener.snapshot() if it.get("key") == "estop"]
         assert estops() == []  # only on a change, never at the steady rate
-        os.write(master, b"e")
+        os.write(master, b"ee")  # held (auto-repeat): asserted once, stays asserted
         wait_for(lambda: estops() == [True], what=f"the e-stop asserted, got {estops()}")
-        os.write(master, b"e")
+        os.write(master, b"rr")
         wait_for(lambda: estops() == [True, False], what=f"the e-stop released, got {estops()}")
         os.write(master, b"q")
         assert proc.wait(timeout=15) == 0

@@ -225,6 +225,12 @@ def run(args) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     if args.mode is None:  # a person at the keyboard needs real time
         args.mode = L.default_mode(args.scenario)
+    if args.faults and args.backend == "emulated":
+        from twip_sim.faults import FaultProgram
+        if FaultProgram.from_spec(args.faults).has("estop"):
+            raise T.UsageError("--faults: an estop fault with --backend emulated: the emulated "
+                               "MCU has the input (ros2 service call "
+                               "/device_emulator/fault/mcu_estop_on std_srvs/srv/Trigger)")
     tmp = None
     if args.record:
         run_dir = pathlib.Path(args.record)

@@ -23,6 +23,8 @@ from twip_bringup import cli_types
 SERVICES = {"arm": "arm", "disarm": "disarm", "reset": "reset", "estop": "estop",
             "release-estop": "release_estop"}
 ACTIONS = ("state", *SERVICES)
+#: action -> its name in a decision's ``requests`` (the e-stop latch is not a queued request)
+REQUESTS = {"arm": "arm", "disarm": "disarm", "reset": "reset"}
 SUPERVISOR = "safety_supervisor"
 #: the supervisor's answer names the last sample it decided (nodes/supervisor.py _request)
 _AFTER = re.compile(r"after sample (-?\d+)")
@@ -40,7 +42,8 @@ def add_parser(sub) -> None:
                    help="state (default): print the newest decision; the others call the "
                         "supervisor's service and print the outcome")
     p.add_argument("--follow", action="store_true",
-                   help="state only: go on printing each transition until Ctrl-C")
+                   help="state only: go on printing each transition or refusal until Ctrl-C "
+                        "(exit status 130); a silence of --timeout is said on stderr")
     p.add_argument("--timeout", type=cli_types.float_in(0.0, 3600.0, lo_open=True), default=5.0,
                    metavar="S",
                    help="wall seconds to wait for the supervisor and for the outcome "
@@ -79,8 +82,9 @@ def _ms(age) -> str:
     return "never" if a == float("inf") else f"{a * 1e3:.0f} ms"
 
 
-def outcome(action: str, d: dict) -> tuple:
-    """(text, exit status) of the decision that carried ``action`` out."""
+def outcome(action: str, d: dict, answer: str = "") -> tuple:
+    """(text, exit status) of the decision that carried ``action`` out (``answer``: the
+    service's)."""
     where = f"sample {d.get('sample', '?')}, t = {d['stamp_ns'] * 1e-9:.3f} s"
     if d.get("refused"):
         return f"{action}: {d['refused']} ({where})", 1
@@ -89,7 +93,12 @@ def outcome(action: str, d: dict) -> tuple:
     if action == "estop":
         return f"{action}: asserted; state {d['state']}: {d.get('reason', '')} ({where})", 0
     if action == "release-estop":
-        return (f"{action}: released; state {d['state']} until a reset ({where})", 0)
+        still = [n for n, k in (("/safety/estop", "estop_topic"),
+                                ("the hardware input", "estop_hardware")) if d.get(k) is True]
+        return (f"{action}: the service latch released" + (
+            f", but {' and '.join(still)} still asserts the e-stop" if still else "") +
+            f"; state {d['state']}" + (" until a reset" if d["state"] == "protective_stop"
+                                       else "") + f" ({where})", 0)
     return f"{action}: no change; state {d['state']}: {d.get('reason', '')} ({where})", 0
 
 
@@ -133,16 +142,19 @@ def run(args) -> int:
             refused.append(str(e))
 
     t = contract.topic("safety_state")
-    node.create_subscription(t.msg_class(), t.name, on_state, qos_profile(t))
+    qos = qos_profile(t)
+    qos.depth = 200  # a lockstep graph decides ~100-250 samples/s: none lost while we are busy
+    node.create_subscription(t.msg_class(), t.name, on_state, qos)
 
-    def spin_until(cond, what: str) -> None:
+    def spin_until(cond, what: str, after: str = "") -> None:
         t_end = time.monotonic() + args.timeout
         while not cond():
             if time.monotonic() > t_end:
                 bad = f" ({len(refused)} refused: {refused[-1]})" if refused else ""
+                hint = after or (f"is the {SUPERVISOR} running, with samples flowing, in "
+                                 "this ROS_DOMAIN_ID?")
                 raise cli_types.RuntimeFailure(
-                    f"no {what} within --timeout {args.timeout:g} s{bad}: is the "
-                    f"{SUPERVISOR} running, with samples flowing, in this ROS_DOMAIN_ID?")
+                    f"no {what} within --timeout {args.timeout:g} s{bad}: {hint}")
             ex.spin_once(timeout_sec=0.02)
 
     try:
@@ -150,6 +162,7 @@ def run(args) -> int:
             spin_until(lambda: decisions, "decision on /safety/state")
             print(describe(decisions[-1]))
             sys.stdout.flush()
+            last, quiet = time.monotonic(), False
             while args.follow:
                 seen = len(decisions)
                 ex.spin_once(timeout_sec=0.1)
@@ -157,8 +170,17 @@ def run(args) -> int:
                     if d.get("transitions") or d.get("refused"):
                         print(transition_line(d))
                         sys.stdout.flush()
+                if len(decisions) > seen:
+                    last, quiet = time.monotonic(), False
+                elif not quiet and time.monotonic() - last > args.timeout:
+                    quiet = True  # said once per silence: the supervisor or the samples stopped
+                    print(f"twip safety: no decision for {args.timeout:g} s (still following)",
+                          file=sys.stderr)
                 del decisions[:-1]
             return 0
+        # the decisions flowing first: the outcome must not be lost to a subscription that
+        # matches after the request was decided
+        spin_until(lambda: decisions, "decision on /safety/state")
         cli = node.create_client(Trigger, f"/{SUPERVISOR}/{SERVICES[args.action]}")
         spin_until(cli.service_is_ready, f"service /{SUPERVISOR}/{SERVICES[args.action]}")
         fut = cli.call_async(Trigger.Request())
@@ -168,13 +190,20 @@ def run(args) -> int:
             print(f"twip safety: {args.action}: {answer.message}", file=sys.stderr)
             return 1
         after = after_sample(answer.message)
-        if after is None:  # a supervisor that does not name its sample: what comes next
-            del decisions[:]
-        newer = (lambda d: d.get("sample", -1) > after) if after is not None else \
-            (lambda d: True)
-        spin_until(lambda: any(newer(d) for d in decisions),
-                   f"decision after the {args.action} request on /safety/state")
-        text, status = outcome(args.action, next(d for d in decisions if newer(d)))
+        if after is None:
+            raise cli_types.RuntimeFailure(f"the {SUPERVISOR}'s answer names no sample "
+                                           f"({answer.message!r}): an older supervisor?")
+        request = REQUESTS.get(args.action)
+
+        def deciding(d) -> bool:  # the decision that took the request (or the latch)
+            return d.get("sample", -1) > after and (
+                request is None or request in str(d.get("requests", "")).split(","))
+        spin_until(lambda: any(deciding(d) for d in decisions),
+                   f"decision taking the {args.action} request on /safety/state",
+                   "the request stays queued in the supervisor and acts on the next sample "
+                   "it decides" if request else "")
+        text, status = outcome(args.action, next(d for d in decisions if deciding(d)),
+                               answer.message)
         print(text)
         return status
     finally:

@@ -10,12 +10,15 @@ Keys (a plain terminal or tmux; termios cbreak mode, no curses):
   Left / a / h    more force on the right grip: F_r - F_l += step  (T = (F_r - F_l) d, Eq. 33)
   Right / d / l   more force on the left grip:  F_r - F_l -= step
   space           let go (both forces 0)
-  e               e-stop: assert / release /safety/estop (a level: the supervisor's controlled
-                  stop, category 2; after the release `twip safety reset` resumes)
+  e               e-stop: assert /safety/estop (a level: the supervisor's controlled stop,
+                  category 2); pressing it again, or holding it, keeps it asserted
+  r               release the e-stop (then `twip safety reset` leaves the stop)
   q / Ctrl-C      quit (publishes a final let-go first; an asserted e-stop stays asserted)
 The status line shows F_l, F_r, their sum F (Eq. 32 before its 2 N dead zone), F_r - F_l and
-E-STOP while asserted. The e-stop is published when it changes, not at the steady rate, so it
-never overrides another station's e-stop.
+E-STOP while asserted ("no supervisor!" when nothing subscribes, so the press reached nobody).
+The e-stop is published on a change, not at the steady rate. It is one level per topic: a
+release here clears /safety/estop whoever asserted it (the supervisor's ~/estop service is a
+separate latch).
 
 Why a steady rate rather than on key press: the plant simulator holds the latest force, and a
 steady stream makes a dead operator station visible (watchdogs see the stream stop).
@@ -33,7 +36,7 @@ import tty
 ARROWS = {"A": "up", "B": "down", "C": "right", "D": "left"}
 KEYS = {"w": "up", "k": "up", "s": "down", "j": "down", "a": "left", "h": "left",
         "d": "right", "l": "right", " ": "release", "q": "quit", "Q": "quit", "\x03": "quit",
-        "\x04": "quit", "e": "estop", "E": "estop"}
+        "\x04": "quit", "e": "estop", "r": "estop_release"}
 
 
 def decode_keys(buf: str) -> tuple[list[str], str]:
@@ -105,11 +108,12 @@ class HandForces:
         if max(abs(push - diff / 2), abs(push + diff / 2)) <= self.max_force + 1e-9:
             self.push, self.diff = push, diff
 
-    def status(self, estop: bool = False) -> str:
+    def status(self, estop: bool = False, heard: bool = True) -> str:
         total = self.left + self.right
+        flag = ("E-STOP  " + ("" if heard else "(no supervisor!)  ")) if estop else ""
         return (f"F_l {self.left:+6.1f} N  F_r {self.right:+6.1f} N  |  F {total:+6.1f} N  "
-                f"F_r-F_l {self.diff:+6.1f} N  {'E-STOP  ' if estop else ''}"
-                "[arrows/wasd, space=let go, e=e-stop, q=quit]")
+                f"F_r-F_l {self.diff:+6.1f} N  {flag}"
+                "[arrows/wasd, space=let go, e=e-stop, r=release, q=quit]")
 
 
 def add_parser(sub):
@@ -205,13 +209,13 @@ def run(args) -> int:
             if quit_:
                 actions = actions[:actions.index("quit")]
             for a in actions:
-                if a == "estop":
-                    estop = not estop
+                if a in ("estop", "estop_release") and estop != (a == "estop"):
+                    estop = a == "estop"
                     pub_estop.publish(Bool(data=estop))
                 hands.apply(a)
             if quit_:
                 break
-            out.write("\r\x1b[K" + hands.status(estop))
+            out.write("\r\x1b[K" + hands.status(estop, pub_estop.get_subscription_count() > 0))
             out.flush()
     except KeyboardInterrupt:
         pass
@@ -223,8 +227,8 @@ def run(args) -> int:
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
         out.write("\r\x1b[K" + hands.status(estop) + "\n")
         if estop:
-            out.write(f"e-stop still asserted on {te.name}: release it (e in a new teleop, "
-                      "twice) before `twip safety reset`\n")
+            out.write(f"e-stop still asserted on {te.name}: release it (r in a new teleop) "
+                      "before `twip safety reset`\n")
         out.flush()
         node.destroy_node()
         rclpy.shutdown()

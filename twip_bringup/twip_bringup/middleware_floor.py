@@ -131,14 +131,14 @@ def sample_msg(key: str):
         "cascade_state": lambda: cv.cascade_state_to_msg(0, (0.01, 0.3, 0.0, 0.1, 0.3, 0.3)),
         "steering_voltage": lambda: cv.voltage_to_msg("steering_voltage", 0, -0.2),
         "device_motor_cmd": lambda: cv.motor_cmd_to_msg(0, 1.6, 1.4),
-        # the supervisor's 21 key/values (SupervisorOutput.as_dict + the node's own)
+        # the supervisor's 22 key/values (SupervisorOutput.as_dict + the node's own)
         "safety_state": lambda: cv.diagnostics_to_msg(0, "safety_supervisor", ok, "walking: ok", {
             "state": "walking", "motors_enabled": True, "outer_loops_enabled": True,
             "speed_scale": 1.0, "stop_request": False, "stop_category": -1, "standstill": False,
             "reason": "ok", "refused": "", "transitions": "", "sample": 1234, "v_ff": 0.0,
             "yaw_rate_ff": 0.0, "hands_on": True, "imu_age_s": 0.004, "encoder_age_s": 0.004,
             "force_age_s": 0.004, "estop": False, "estop_topic": False, "estop_latch": False,
-            "estop_hardware": False}),
+            "estop_hardware": False, "requests": ""}),
         "diagnostics": lambda: cv.diagnostics_to_msg(0, "node", ok, "ok", {
             f"input_{i}.received": 1000 for i in range(8)}),
     }

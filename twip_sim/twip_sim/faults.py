@@ -107,11 +107,15 @@ class FaultProgram:
                 if not path.is_file():
                     raise FaultError(f"faults={spec!r}: neither a JSON list nor a file")
                 text = path.read_text()
-                if path.suffix in (".yaml", ".yml"):
-                    import yaml
-                    spec = yaml.safe_load(text)
-                else:
-                    spec = json.loads(text)
+                import yaml
+                try:
+                    spec = (yaml.safe_load(text) if path.suffix in (".yaml", ".yml")
+                            else json.loads(text))
+                except (yaml.YAMLError, json.JSONDecodeError) as e:
+                    first = str(e).splitlines()[0] if str(e) else type(e).__name__
+                    raise FaultError(f"faults file {str(path)!r}: not valid "
+                                     f"{'YAML' if path.suffix in ('.yaml', '.yml') else 'JSON'}"
+                                     f" ({first})") from None
             else:
                 try:
                     spec = json.loads(text)
@@ -134,6 +138,10 @@ class FaultProgram:
 
     def __bool__(self) -> bool:
         return bool(self.faults)
+
+    def has(self, kind: str) -> bool:
+        """Whether the program holds a fault of ``kind``."""
+        return any(f.kind == kind for f in self.faults)
 
     def _active(self, kind: str, target: str, t: float) -> Optional[Fault]:
         for f in self.faults:

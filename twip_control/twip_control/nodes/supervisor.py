@@ -347,7 +347,9 @@ class SafetySupervisorNode(ShellNode):
                        "imu_age_s": d.ages[0], "encoder_age_s": d.ages[1],
                        "force_age_s": d.ages[2], "estop": estop or hw_estop,
                        "estop_topic": self.estop_topic, "estop_latch": self.estop_latch,
-                       "estop_hardware": hw_estop})
+                       "estop_hardware": hw_estop,
+                       # the service requests this decision took (twip safety's outcome)
+                       "requests": ",".join(k for k, v in req.items() if v)})
         self.state_values = values
         self.pub_state.publish(cv.diagnostics_to_msg(
             stamp_ns, NAME, _level(out), f"{out.state.value}: {out.reason}"[:200], values))

@@ -224,6 +224,7 @@ class SafetySupervisor:
         p = self.p
         self._trans = []
         refused = ""
+        taken = set()  # the requests a branch below answered (carried out or refused)
         pitch_ok = isinstance(u.pitch, (int, float)) and math.isfinite(u.pitch)
         imu_fresh = pitch_ok and self._fresh(u.imu_age, p.imu_max_age)
         enc_fresh = self._fresh(u.encoder_age, p.encoder_max_age)
@@ -272,6 +273,7 @@ class SafetySupervisor:
             elif s is State.HOLDING and self._on_count >= p.hands_on_samples:
                 self._go(t, State.WALKING, f"hands on for {self._on_count} samples")
             elif s is State.PROTECTIVE_STOP and u.reset_request:
+                taken.add("reset")
                 if u.estop or u.hardware_estop:
                     refused = f"reset refused: {_which_estop(u)} still asserted"
                 elif not enc_fresh:
@@ -279,12 +281,14 @@ class SafetySupervisor:
                 else:
                     self._go(t, State.HOLDING, "reset: fault cleared, holding position")
             elif u.disarm_request:
+                taken.add("disarm")
                 # no software path turns the motors off under a balancing robot: it would drop
                 # onto the user; powering down is the hardware stop's (docs/safety.md)
                 refused = (f"disarm refused in state {s.value}: motors off would drop the "
                            "balancing robot; to power down, support the robot and use the "
                            "motor driver's hardware stop")
             elif u.arm_request:
+                taken.add("arm")
                 refused = f"arm refused in state {s.value}: already engaged"
         elif s in (State.FALLEN, State.PROTECTIVE_STOP):  # latched, motors off
             if s is State.PROTECTIVE_STOP and imu_fresh and abs(u.pitch) > self._fall:
@@ -294,14 +298,17 @@ class SafetySupervisor:
                          f"{math.degrees(abs(u.pitch)):.1f} deg > fall_angle_deg "
                          f"{p.fall_angle_deg:g}", STOP_POWER_OFF)
             elif u.reset_request:
+                taken.add("reset")
                 if u.estop or u.hardware_estop:
                     refused = f"reset refused: {_which_estop(u)} still asserted"
                 else:
                     self._go(t, State.IDLE, f"reset after {s.value}: motors off, arm to restart")
             elif u.arm_request:
+                taken.add("arm")
                 refused = f"arm refused: {s.value} is latched until reset"
         elif s is State.IDLE:
             if u.arm_request:
+                taken.add("arm")
                 if u.estop or u.hardware_estop:
                     refused = f"arm refused: {_which_estop(u)} asserted"
                 elif not imu_fresh:
@@ -322,6 +329,7 @@ class SafetySupervisor:
             elif u.estop or u.hardware_estop:
                 self._go(t, State.IDLE, f"{_which_estop(u)} while armed")
             elif u.disarm_request:
+                taken.add("disarm")
                 self._go(t, State.IDLE, "disarm request")
             elif imu_fresh and enc_fresh and abs(u.pitch) <= self._engage:
                 self._engage_count += 1
@@ -331,6 +339,15 @@ class SafetySupervisor:
                              f"{p.engage_samples} samples")
             else:
                 self._engage_count = 0
+        # a request no branch answered (it has no meaning in this state, or a rule of higher
+        # priority acted in this sample) is said, never dropped without a word
+        ignored = [n for n, asked in (("arm", u.arm_request), ("reset", u.reset_request),
+                                      ("disarm", u.disarm_request)) if asked and n not in taken]
+        if ignored:
+            first = (f" ({self._trans[-1].from_state.value} -> {self._trans[-1].to_state.value}"
+                     " first)" if self._trans else "")
+            note = f"{' and '.join(ignored)} request not acted on in state {s.value}{first}"
+            refused = f"{refused}; {note}" if refused else note
         return self._output(enc_fresh, refused)
 
     def _motors_on(self) -> bool:

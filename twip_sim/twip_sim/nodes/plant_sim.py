@@ -143,8 +143,11 @@ class PlantSim(ShellNode):
         self.pub_hand = self.publisher("device_handrail")
         self.pub_truth = self.publisher("ground_truth", required=False)
         self.pub_goal = self.publisher("goal", required=self.sc.goal is not None)
-        # the MCU's hardware e-stop input, as mcu_bridge publishes it (latched, on a change)
+        # the MCU's hardware e-stop input, as mcu_bridge publishes it (latched, on a change),
+        # only when the fault program models it: behind the emulated devices mcu_bridge
+        # publishes the emulated MCU's input, and a second source would override it
         self.pub_hw_estop = self.publisher("hardware_estop", required=False)
+        self.models_estop = self.faults.has("estop")
         self.hw_estop = None
         self.subscribe("device_motor_cmd", cv.motor_cmd_from_msg, self._on_cmd, check_age=False)
         self.subscribe("cascade_state", cv.cascade_state_from_msg, self._on_state,
@@ -255,8 +258,9 @@ class PlantSim(ShellNode):
             if not self.pub_goal.wait_for_all_acked(Duration(seconds=5.0)):
                 self.get_logger().error("goal not acknowledged by every subscriber in 5 s")
             self.t_instant += time.perf_counter() - t_wait  # sim time stood still meanwhile
-        estop = bool(self.faults) and self.faults.estop(t)
-        if estop != self.hw_estop:  # before the readings: the supervisor decides k with it
+        estop = self.models_estop and self.faults.estop(t)
+        if self.models_estop and estop != self.hw_estop:  # before the readings: sample k's
+            # decision has it
             self.hw_estop = estop
             self.pub_hw_estop.publish(Bool(data=estop))
             if estop:
