@@ -133,7 +133,8 @@ _TOPICS = [
           "status.message = state; values: state, motors_enabled, outer_loops_enabled, "
           "stop_request, stop_category, reason, transitions, refused, v_ff m/s, yaw_rate_ff "
           "rad/s, imu/encoder/force ages s, estop (any), estop_topic, estop_latch, "
-          "estop_hardware", CONTROL_RATE_HZ, "safety_supervisor",
+          "estop_hardware, requests (the service requests this decision took)",
+          CONTROL_RATE_HZ, "safety_supervisor",
           "The supervisor's decision for sample k, stamped t_k."),
     Topic("estop", "/safety/estop", "std_msgs/msg/Bool", COMMAND, "",
           "data: true = e-stop asserted (a level, held until false)", None,
