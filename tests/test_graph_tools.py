@@ -80,6 +80,19 @@ def test_stamp_join_skip_absent_does_not_wait_again_for_an_input_that_stopped():
     j.add("a", 3, "a3", now=1.02)
     assert j.force(2) == [(2, {"a": "a2", "b": None}), (3, {"a": "a3", "b": None})]
     assert j.force(3) == [] and j.forced == 3
+    # may_skip: a sample it refuses waits for its timeout, and the samples after it wait for
+    # it (decided in order, never dropped by a newer one that could skip)
+    no = {2}
+    j = StampJoin(("a", "b"), skip_absent=True, may_skip=lambda k, s: s not in no)
+    j.add("a", 0, "a0", now=0.0)
+    j.force(0)
+    j.add("a", 1, "a1", now=0.01)
+    j.force(1)
+    assert j.absent == {"b"}
+    assert j.add("a", 2, "a2", now=0.02) is None  # refused: waits
+    assert j.add("a", 3, "a3", now=0.03) is None  # an older one waits: so does this one
+    assert j.force(2) == [(2, {"a": "a2", "b": None}), (3, {"a": "a3", "b": None})]
+    assert j.add("a", 4, "a4", now=0.04) == {"a": "a4", "b": None} and j.dropped == 0
 
 
 def test_stamp_join_timeout_restarts_after_a_stall_of_the_stage():

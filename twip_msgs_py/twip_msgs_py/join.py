@@ -33,9 +33,14 @@ ABSENT_AFTER = 2  # forced samples in a row without an input before it counts as
 class StampJoin:
     """Collect one value per input key for each stamp; ``add`` returns the complete set once."""
 
-    def __init__(self, keys: Iterable[str], max_pending: int = 8, skip_absent: bool = False):
+    def __init__(self, keys: Iterable[str], max_pending: int = 8, skip_absent: bool = False,
+                 may_skip=None):
         self.keys = tuple(keys)
         self.skip_absent = bool(skip_absent)
+        # (key, stamp) -> bool: whether sample ``stamp`` may go without absent input ``key``
+        # (None: always); a False leaves it to its timeout (``overdue``/``force``), and the
+        # samples after it wait for it (they never drop it by firing first)
+        self.may_skip = may_skip
         self.absent: set = set()  # inputs ABSENT_AFTER forced samples lacked (skip_absent)
         self._misses: dict = {}  # input -> forced samples in a row that lacked it
         if not self.keys or len(set(self.keys)) != len(self.keys):
@@ -49,6 +54,15 @@ class StampJoin:
         self.late = 0  # messages for a stamp that already fired or was given up
         self.duplicates = 0
         self.forced = 0  # samples fired by ``complete`` with inputs missing
+
+    def _skippable(self, key: str, stamp_ns: int) -> bool:
+        if key not in self.absent:
+            return False
+        if self.may_skip is None:
+            return True
+        if any(s < stamp_ns for s in self._pending):
+            return False  # an older sample waits (may_skip said no): decided in order
+        return bool(self.may_skip(key, stamp_ns))
 
     def _is_late(self, stamp_ns: int) -> bool:
         return self.last_fired is not None and stamp_ns <= self.last_fired
@@ -94,8 +108,8 @@ class StampJoin:
         (call after ``complete``), oldest first; each fires as ``add`` would fire it."""
         out = []
         for stamp in sorted(self._pending):
-            if stamp in self._pending and all(k in self._pending[stamp] or k in self.absent
-                                              for k in self.keys):
+            if stamp in self._pending and all(k in self._pending[stamp] or
+                                              self._skippable(k, stamp) for k in self.keys):
                 got = self._fire_if_complete(stamp, self._pending[stamp])
                 if got is not None:
                     out.append((stamp, got))
@@ -103,7 +117,7 @@ class StampJoin:
 
     def _fire_if_complete(self, stamp_ns: int, slot: dict) -> Optional[dict]:
         missing = [k for k in self.keys if k not in slot]
-        if any(k not in self.absent for k in missing):
+        if any(not self._skippable(k, stamp_ns) for k in missing):
             self._trim()
             return None
         self._drop(stamp_ns)
@@ -122,7 +136,7 @@ class StampJoin:
         if self._is_late(stamp_ns):
             return None
         slot = self._slot(stamp_ns, now)
-        if self.skip_absent and self.absent.issuperset(self.keys):
+        if self.skip_absent and all(self._skippable(k, stamp_ns) for k in self.keys):
             return self._fire_if_complete(stamp_ns, slot)
         self._trim()
         return None

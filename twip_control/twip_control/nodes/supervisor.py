@@ -139,7 +139,7 @@ class SafetySupervisorNode(ShellNode):
         self.keys = SENSORS + (("intent",) if self.p["pair_intent"] else ())
         # an input that stopped is not waited for again in every sample (skip_absent): the
         # mixer pairs this decision, so a wait here delays every motor command
-        self.join = StampJoin(self.keys, skip_absent=True)
+        self.join = StampJoin(self.keys, skip_absent=True, may_skip=self._may_skip)
         self.latest: dict = {}  # key -> (stamp_ns, value)
         self.last_stepped = -1
         self.estop_topic = False
@@ -203,6 +203,22 @@ class SafetySupervisorNode(ShellNode):
                                   since=self.resumed_at)
         if stamp is not None:
             self._step_forced("steps.timeout", stamp)
+
+    def _may_skip(self, key: str, stamp_ns: int) -> bool:
+        """Whether sample ``stamp_ns`` may be decided without its absent input ``key`` now:
+        yes unless this is the decision that finds it stale (its age just past the limit).
+        That one waits for it up to input_timeout_s, as before skip_absent: a gap of exactly
+        the limit (3 lost encoder frames) whose next message comes a little after the other
+        inputs was otherwise taken for stale encoders, a protective stop, in some runs of the
+        emulated serial-garbage test. Later samples do not wait: the stop is decided."""
+        sp = self.stage.supervisor.p
+        limit = {"imu": sp.imu_max_age, "joint_states": sp.encoder_max_age}.get(
+            key, sp.force_max_age)
+        newest = self.latest.get(key)
+        if newest is None:
+            return True
+        age = (stamp_ns - newest[0]) * NS
+        return not (limit + 1e-9 < age <= limit + self.dt + 1e-9)
 
     # ------------------------------------------------------------------ inputs
     def _newest(self, key: str, stamp_ns: int, value) -> None:
