@@ -82,9 +82,8 @@ def _ms(age) -> str:
     return "never" if a == float("inf") else f"{a * 1e3:.0f} ms"
 
 
-def outcome(action: str, d: dict, answer: str = "") -> tuple:
-    """(text, exit status) of the decision that carried ``action`` out (``answer``: the
-    service's)."""
+def outcome(action: str, d: dict) -> tuple:
+    """(text, exit status) of the decision that carried ``action`` out."""
     where = f"sample {d.get('sample', '?')}, t = {d['stamp_ns'] * 1e-9:.3f} s"
     if d.get("refused"):
         return f"{action}: {d['refused']} ({where})", 1
@@ -202,8 +201,7 @@ def run(args) -> int:
                    f"decision taking the {args.action} request on /safety/state",
                    "the request stays queued in the supervisor and acts on the next sample "
                    "it decides" if request else "")
-        text, status = outcome(args.action, next(d for d in decisions if deciding(d)),
-                               answer.message)
+        text, status = outcome(args.action, next(d for d in decisions if deciding(d)))
         print(text)
         return status
     finally:
