@@ -249,3 +249,59 @@ def test_recorder_attaches_its_params_files(tmp_path):
     assert r.metadata["twip_run"]["run_info"] == "scenario=goto seed=4"
     # the analyzer finds plant_sim's balance point in it
     assert _balance_point(r, None) == (0.7, "params/params_run.yaml")
+
+
+def test_a_publisher_still_running_does_not_hold_up_the_drain(tmp_path):
+    """After SIGINT the recorder drains the backlog, messages published before the signal; a
+    publisher that goes on (a user's `twip teleop` at 20 Hz) used to keep the drain going for its
+    whole 25 s cap. Every message published before the signal is in the bag."""
+    import signal
+    import threading
+    import time
+
+    import rclpy
+    from bag_procs import start_recorder, stop_pumped, wait_for
+    from twip_bringup.nodes.recorder import DRAIN_S
+    from twip_msgs_py import convert as cv
+    from twip_msgs_py.qos import qos_profile
+    t = contract.topic("hands_left")
+    rec = start_recorder(tmp_path / "bag", debug=True)
+    lines: list = []
+    pump = threading.Thread(target=lambda: lines.extend(iter(rec.stdout.readline, "")),
+                            daemon=True)
+    pump.start()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    published, signalled, done = [], threading.Event(), threading.Event()
+    try:
+        node = rclpy.create_node("drain_talker", context=ctx)
+        pub = node.create_publisher(t.msg_class(), t.name, qos_profile(t))
+        wait_for(lambda: any(f"matched {t.name}" in ln for ln in list(lines)), timeout=30,
+                 what="the recorder matching the talker")
+
+        def talk():  # 50 Hz until the recorder has exited, whatever the signal
+            while not done.is_set():
+                stamp = time.time_ns()
+                pub.publish(cv.force_to_msg("hands_left", stamp, 5.0))
+                published.append((stamp, signalled.is_set()))
+                time.sleep(0.02)
+
+        th = threading.Thread(target=talk, daemon=True)
+        th.start()
+        time.sleep(1.0)
+        signalled.set()
+        t0 = time.monotonic()
+        rec.send_signal(signal.SIGINT)
+        rec.wait(timeout=DRAIN_S + 10)
+        took = time.monotonic() - t0
+        done.set()
+        th.join(timeout=5)
+    finally:
+        stop_pumped(rec, pump)
+        rclpy.shutdown(context=ctx)
+    assert rec.returncode == 0, "".join(lines)
+    assert took < DRAIN_S / 2, (took, "".join(lines[-5:]))
+    before = [s for s, after in published if not after]
+    got = _rosbags_decode(tmp_path / "bag")[0][t.name]
+    stamps = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got}
+    assert len(before) >= 40 and set(before) <= stamps, (len(before), len(stamps))

@@ -73,7 +73,8 @@ def test_launch_refuses_a_bad_fault_program_naming_the_field(tmp_path, capsys):
     f = tmp_path / "f.yaml"
     f.write_text("- {kind: estop, target: mcu, t0: 1, t1: 2}\n")
     from twip_bringup.cmd_launch import fault_spec
-    assert fault_spec(str(f)) == str(f.resolve()) and fault_spec(" [] ") == "[]"
+    assert fault_spec(str(f)).text == str(f.resolve()) and fault_spec(" [] ").text == "[]"
+    assert fault_spec(str(f)).program.has("estop") is True
     rc, err = _run(["launch", "--backend", "emulated", "--faults", str(f)], capsys)
     assert rc == 2 and "an estop fault with --backend emulated" in err, err
 

@@ -6,10 +6,34 @@ import scipy.signal as ss
 from twip_control.design import printed
 from twip_control.design.discrete import (c2d_tustin, c2d_zoh, discrete_loop_stable, freq_grid,
                                           loop_margins, zoh_delay)
-from twip_control.design.lti import freqresp, tf
+from twip_control.design.lti import controller_canonical, freqresp, tf
 from twip_control.design.ncf import ncfsyn
 
 G = tf([2.0, 3.0], [1.0, 0.5, 4.0])
+
+
+def test_controller_canonical_form_is_scipy_s_tf2ss():
+    rng = np.random.default_rng(0)
+    for n in range(2, 7):
+        for m in range(1, n + 1):
+            num, den = rng.normal(size=m), rng.normal(size=n)
+            for a, b in zip(controller_canonical(num, den), ss.tf2ss(num, den)):
+                assert np.array_equal(a, b), (num, den)
+
+
+def test_building_the_control_cores_does_not_import_scipy_signal():
+    """Every control node builds its core at start-up; scipy.signal's import alone costs ~1.3 s of
+    CPU there, for each node of every graph the tests start."""
+    import subprocess
+    import sys
+    code = ("import sys\n"
+            "from twip_control.cores.config import (load_control_config, build_cascade,\n"
+            "    build_intent, build_mixer, build_steering)\n"
+            "cfg = load_control_config()\n"
+            "for b in (build_cascade, build_intent, build_mixer, build_steering): b(cfg)\n"
+            "print(sorted(m for m in ('scipy.signal', 'control') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
 def test_zoh_matches_scipy():

@@ -257,12 +257,14 @@ def test_estop_while_walking_with_hands_on_is_a_controlled_stop_while_balancing(
         t = contract.topic("estop")
         pub = node.create_publisher(t.msg_class(), t.name, qos_profile(t))
         paused = threading.Event()
+        pressed = []  # the subscriber count at each press, to tell a DDS match from a rule
 
         def press(graph):  # while plant_sim holds sample `at`, and from then on (a level)
             if paused.is_set():
                 pub.publish(t.msg_class()(data=True))
+                pressed.append(pub.get_subscription_count())
 
-        rec, info, trans, bag, died, _ = _run(
+        rec, info, trans, bag, died, logs = _run(
             tmp_path, "walk_assist", 10.0,
             [{"kind": "pause", "target": "clock", "t0": at, "t1": at + DT / 2, "value": 3.0}],
             every=press, engaged=paused, mark=PAUSED)
@@ -270,7 +272,9 @@ def test_estop_while_walking_with_hands_on_is_a_controlled_stop_while_balancing(
         rclpy.shutdown(context=ctx)
     assert died is None, died
     stop = [x for x in trans if x[2] == "protective_stop"]
-    assert stop and "e-stop" in stop[0][3] and at <= stop[0][0] <= at + 2 * DT, trans
+    assert stop and "e-stop" in stop[0][3] and at <= stop[0][0] <= at + 2 * DT, (
+        trans, f"{len(pressed)} presses, subscribers seen at the first and last: "
+        f"{pressed[:1]} {pressed[-1:]}", [x for x in logs if "safety_supervisor" in x][-8:])
     tt, v = rec["t"], rec["v"]
     assert float(np.interp(at, tt, v)) > 0.3  # walking when pressed
     # the hold point never moves back and stops moving once the robot has stopped, although
@@ -400,7 +404,7 @@ def test_killed_controller_zero_voltage_within_100_ms_and_the_dead_node_is_named
         tmp_path, victim, over):
     paused = threading.Event()
     pause = {"kind": "pause", "target": "clock", "t0": KILL_AT, "t1": KILL_AT + DT / 2,
-             "value": 10.0}  # wall s: ample time for the 50 ms supervision poll to kill
+             "value": 3.0}  # wall s: ample time for the 50 ms supervision poll to kill
     rec, info, trans, bag, died, logs = _run(tmp_path, "walk_assist", 4.0, faults=[pause],
                                              over=over, every=_killer(victim, paused),
                                              engaged=paused, mark=PAUSED)

@@ -12,16 +12,35 @@ from twip_bringup import middleware_floor as F
 from twip_msgs_py import contract
 
 
+class _Seen(Exception):
+    """Raised from the run's poll hook once the probe's view is complete and steady."""
+
+
+STEADY_S = 2.0  # wall s the probe's view must stay unchanged, all nodes in it, before it counts
+
+
 def _endpoints_while(run, names):
     """{node: Counter of (pub|sub, topic, type, reliability, durability)} of the contract topics,
-    the most of each seen while ``run()`` goes on in a thread (a node creates its endpoints one
-    by one while it starts and destroys them when it stops)."""
+    the most of each seen while ``run(every)`` goes on in a thread (a node creates its endpoints
+    one by one while it starts and destroys them when it stops). ``every`` is the run's poll
+    hook: it ends the run once every node of ``names`` is seen and the view has not changed for
+    STEADY_S, so the run lasts as long as this machine's discovery needs, no longer."""
     import rclpy
     result = {}
+    started, steady = threading.Event(), threading.Event()
+
+    def every(graph=None):  # run_graph passes its graph: counts once sample 0 is out
+        if graph is not None and not graph.run_started.is_set():
+            return
+        started.set()
+        if steady.is_set():
+            raise _Seen()
 
     def target():
         try:
-            result["run"] = run()
+            result["run"] = run(every)
+        except _Seen:
+            result["run"] = "steady"
         except Exception as e:  # noqa: BLE001 - reported by the assertion below
             result["error"] = e
 
@@ -32,7 +51,8 @@ def _endpoints_while(run, names):
     try:
         node = rclpy.create_node("floor_endpoint_probe", context=ctx)
         th.start()
-        t0 = time.monotonic()
+        t0 = t_change = time.monotonic()
+        t_started = None
         while th.is_alive() and time.monotonic() - t0 < 120:
             now = collections.defaultdict(collections.Counter)
             for t in contract.TOPICS.values():
@@ -43,23 +63,34 @@ def _endpoints_while(run, names):
                             now[i.node_name][(side, t.name, i.topic_type,
                                               i.qos_profile.reliability.name,
                                               i.qos_profile.durability.name)] += 1
+            before = {n: c.copy() for n, c in seen.items()}
             for n, c in now.items():
                 seen[n] |= c
+            now_s = time.monotonic()
+            if t_started is None and started.is_set():
+                t_started = now_s
+            if dict(seen) != before:
+                t_change = now_s
+            elif (set(seen) == set(names) and t_started is not None
+                  and now_s - max(t_change, t_started) >= STEADY_S):
+                steady.set()
             time.sleep(0.05)
     finally:
         th.join(timeout=120)
         rclpy.shutdown(context=ctx)
     assert "error" not in result, result.get("error")
+    assert result.get("run") == "steady", "the run ended before the probe's view was steady"
     return dict(seen)
 
 
 def test_the_skeleton_has_the_real_graphs_endpoints_per_node(tmp_path):
-    # runs long enough for the probe to see every node's endpoints on a loaded 2-core machine: a
-    # full make test once missed the steering node's within a 10 s (about 2 s wall) real run
+    # each run lasts until the probe's view is complete and steady (a fixed 10 s, about 2 s wall,
+    # real run once missed the steering node's endpoints in a full make test)
     names = set(F.ROLES)
-    real = _endpoints_while(lambda: L.run_graph("walk_assist", "lockstep", run_dir=tmp_path,
-                                                duration_s=30.0, log=lambda line: None), names)
-    skeleton = _endpoints_while(lambda: F.run("lockstep", 1800), names)
+    real = _endpoints_while(lambda every: L.run_graph(
+        "walk_assist", "lockstep", run_dir=tmp_path, duration_s=60.0, log=lambda line: None,
+        every=every), names)
+    skeleton = _endpoints_while(lambda every: F.run("lockstep", 4000, every=every), names)
     assert set(real) == names and set(skeleton) == names
     for name in sorted(names):
         extra, missing = skeleton[name] - real[name], real[name] - skeleton[name]

@@ -16,6 +16,7 @@ import math
 import pathlib
 import sys
 import tempfile
+from typing import Any, NamedTuple
 
 from twip_bringup import cli_types as T
 from twip_bringup import launcher as L
@@ -45,7 +46,7 @@ def add_parser(sub):
                    help="sim (default): plant_sim publishes the device topics; emulated: the "
                         "plant behind emulated BNO055 and MCU devices on pseudo-terminals, read "
                         "by the serial bridges (twip_drivers.emulated_graph, docs/devices.md)")
-    p.add_argument("--faults", type=fault_spec, default="", metavar="SPEC",
+    p.add_argument("--faults", type=fault_spec, default=None, metavar="SPEC",
                    help="plant_sim's fault program (twip_sim.faults, docs/safety.md): JSON text "
                         "of a list such as '[{\"kind\": \"estop\", \"target\": \"mcu\", "
                         "\"t0\": 5, \"t1\": 5.5}]', or a .json/.yaml file of one; kinds dropout, "
@@ -54,20 +55,26 @@ def add_parser(sub):
     p.set_defaults(func=run)
 
 
-def fault_spec(text: str) -> str:
+class FaultSpec(NamedTuple):
+    """--faults: the text plant_sim's ``faults`` parameter gets and the program it parses to."""
+    text: str
+    program: Any  # twip_sim.faults.FaultProgram
+
+
+def fault_spec(text: str) -> FaultSpec:
     """A fault program plant_sim will accept (checked here, so a bad one is exit 2 before the
     graph starts, naming the field); a file is passed on by its absolute path."""
     import argparse
 
     from twip_sim.faults import FaultError, FaultProgram
     try:
-        FaultProgram.from_spec(text)
+        program = FaultProgram.from_spec(text)
     except FaultError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
     stripped = text.strip()
     if stripped and not stripped.startswith("["):
-        return str(pathlib.Path(stripped).resolve())
-    return stripped
+        stripped = str(pathlib.Path(stripped).resolve())
+    return FaultSpec(stripped, program)
 
 
 # What a twip run folder holds (launcher.run_graph, plant_sim's record, the recorder, the plots
@@ -225,9 +232,9 @@ def run(args) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     if args.mode is None:  # a person at the keyboard needs real time
         args.mode = L.default_mode(args.scenario)
-    if args.faults and args.backend == "emulated":
-        from twip_sim.faults import FaultProgram
-        if FaultProgram.from_spec(args.faults).has("estop"):
+    faults = args.faults.text if args.faults else ""
+    if faults and args.backend == "emulated":
+        if args.faults.program.has("estop"):
             raise T.UsageError("--faults: an estop fault with --backend emulated: the emulated "
                                "MCU has the input (ros2 service call "
                                "/device_emulator/fault/mcu_estop_on std_srvs/srv/Trigger)")
@@ -245,8 +252,8 @@ def run(args) -> int:
             res = L.run_graph(args.scenario, args.mode, seed=args.seed, run_dir=run_dir,
                               record_bag=bool(args.record), duration_s=args.duration, log=log,
                               backend=args.backend,
-                              node_overrides={"plant_sim": {"faults": args.faults}}
-                              if args.faults else None)
+                              node_overrides={"plant_sim": {"faults": faults}}
+                              if faults else None)
             print(f"graph up in {res.startup_s:.2f} s; run took {res.wall_s:.2f} s")
         except KeyboardInterrupt:
             interrupted = True

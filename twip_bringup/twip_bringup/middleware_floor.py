@@ -289,10 +289,13 @@ def serve(role: str, mode: str, samples: int, topology: str = "graph",
 
 
 def run(mode: str, samples: int, topology: str = "graph",
-        log: Optional[Callable[[str], None]] = None, timeout_s: float = 120.0) -> dict:
+        log: Optional[Callable[[str], None]] = None, timeout_s: float = 120.0,
+        every: Optional[Callable[[], None]] = None) -> dict:
     """Start the nine skeleton processes like `twip launch` does (same environment), run
     ``samples`` samples in ``mode`` (lockstep | realtime), stop them; returns plant_sim's
-    figures {mode, samples, wall_s, rtf, latency_ms: {p50, p99, max, n}, unanswered}."""
+    figures {mode, samples, wall_s, rtf, latency_ms: {p50, p99, max, n}, unanswered}.
+    ``every()`` is called at each supervision poll (50 ms); an exception it raises stops the
+    processes and ends the run with it."""
     from twip_bringup import launcher as L
     if mode not in MODES:
         raise ValueError(f"mode={mode!r}: lockstep or realtime")
@@ -313,7 +316,7 @@ def run(mode: str, samples: int, topology: str = "graph",
                           topology])
     with L.Graph(specs, argv, log=on_line) as g:
         try:
-            code = g.wait_exit("plant_sim", timeout=timeout_s)
+            code = g.wait_exit("plant_sim", timeout=timeout_s, every=every)
         except L.NodeDied as e:
             raise RuntimeError(f"middleware floor ({mode}): {e}; last lines: {e.tail}") from None
         g.drain_output("plant_sim")

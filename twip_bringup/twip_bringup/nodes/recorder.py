@@ -56,7 +56,8 @@ any: the same time base as the other nodes' reports, so ``twip replay --timing s
 given a second time base by the recorder.
 
 Stop with SIGINT or SIGTERM: the recorder drains what is queued (until 0.5 s pass without a
-message, at most 25 s), then writes the summary and footer and exits 0.
+message published before the stop, at most 25 s; what a publisher still running sends meanwhile
+is recorded too), then writes the summary and footer and exits 0.
 """
 from __future__ import annotations
 
@@ -238,6 +239,10 @@ class RecorderNode(ShellNode):
         custom = {"twip.run_info": p["run_info"]} if p["run_info"] else {}
         self.writer = BagWriter(out, custom_data=custom)
         self.received = 0
+        # set at SIGINT/SIGTERM (wall ns): a message published before it is backlog to drain;
+        # one published after it comes from a publisher still running (a user's `twip teleop`)
+        self.stop_ns: Optional[int] = None
+        self.backlog_received = 0  # messages published before stop_ns, received after it
         self.matched: dict[str, int] = {}  # topic -> publishers matched by our subscription
         self.loss = {t.name: LossCounter() for t in self.topics}
         self.clock_ns: Optional[int] = None  # the last /clock time received
@@ -319,8 +324,11 @@ class RecorderNode(ShellNode):
     def _on_msg(self, topic, data, info):
         recv = info.get("received_timestamp") or time.time_ns()
         seq = info.get("publication_sequence_number") or 0
-        self.writer.write(topic, data, recv, info.get("source_timestamp") or recv, seq)
+        src = info.get("source_timestamp") or recv
+        self.writer.write(topic, data, recv, src, seq)
         self.received += 1
+        if self.stop_ns is not None and src < self.stop_ns:
+            self.backlog_received += 1
         c = self.loss[topic]
         gap = c.note(seq, self._subs_by_topic[topic].get_publisher_count())
         if gap:
@@ -409,15 +417,20 @@ def main(argv=None) -> int:
         while not stop:
             ex.spin_once(timeout_sec=0.1)
         # drain: take what is queued until two waits of up to 0.25 s in a row bring no
-        # message (one of them may run the flush timer instead), at most DRAIN_S: a lockstep
-        # run can leave the recorder seconds behind; messages of exited publishers stay queued.
+        # message published before the stop (one of them may run the flush timer instead), at
+        # most DRAIN_S: a lockstep run can leave the recorder seconds behind; messages of exited
+        # publishers stay queued. A publisher that goes on (a user's `twip teleop` at 20 Hz)
+        # is recorded meanwhile but does not keep the drain going: it did for the full 25 s.
+        # The publish times are the publishers' wall clocks: on another host with a clock
+        # ahead of this one, its backlog could count as live and end the drain early.
         # Our own /diagnostics stop first (they would keep the drain going).
         rec.diag_timer.cancel()
+        rec.stop_ns = time.time_ns()
         t_end, idle = time.monotonic() + DRAIN_S, 0
         while time.monotonic() < t_end and idle < 2:
-            last = rec.received
+            last = rec.backlog_received
             ex.spin_once(timeout_sec=0.25)
-            idle = idle + 1 if rec.received == last else 0
+            idle = idle + 1 if rec.backlog_received == last else 0
     finally:
         rec.close()
         rec.get_logger().info(f"wrote {rec.received} messages to {rec.writer.dir}")

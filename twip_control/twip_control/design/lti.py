@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.signal as ss
+
+# scipy.signal is imported only where it is used (to_tf): its import costs ~1.3 s of CPU
+# (scipy 1.17), and every control node imports this module for the delivered design.
 
 
 def _as2d(x) -> np.ndarray:
@@ -101,8 +103,22 @@ def tf(num, den, dt: float = 0.0) -> LTI:
         raise ValueError("leading denominator coefficient is zero")
     if len(den) == 1:
         return LTI(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[num[-1] / den[0]]], dt)
-    A, B, C, D = ss.tf2ss(num, den)
-    return balance(LTI(A, B, C, D, dt))
+    return balance(LTI(*controller_canonical(num, den), dt))
+
+
+def controller_canonical(num, den) -> tuple:
+    """(A, B, C, D) of num/den in controller canonical form, as ``scipy.signal.tf2ss`` gives it
+    (tested equal). Written out because importing scipy.signal costs every control node ~1.3 s
+    of CPU at start-up (scipy 1.17) for these few lines; ``den[0] != 0``, ``len(num) <=
+    len(den)``, ``len(den) >= 2``."""
+    num = np.asarray(num, dtype=float) / den[0]
+    den = np.asarray(den, dtype=float) / den[0]
+    k = len(den)
+    num = np.concatenate([np.zeros(k - len(num)), num])
+    A = np.vstack([-den[1:], np.eye(k - 2, k - 1)])
+    B = np.eye(k - 1, 1)
+    C = (num[1:] - num[0] * den[1:])[None, :]
+    return A, B, C, np.array([[num[0]]])
 
 
 def gain(k: float, dt: float = 0.0) -> LTI:
@@ -112,6 +128,7 @@ def gain(k: float, dt: float = 0.0) -> LTI:
 def to_tf(g: LTI):
     if g.n == 0:
         return np.array([g.D[0, 0]]), np.array([1.0])
+    import scipy.signal as ss
     num, den = ss.ss2tf(g.A, g.B, g.C, g.D)
     return np.asarray(num[0]), np.asarray(den)
 

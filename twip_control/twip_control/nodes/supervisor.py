@@ -339,8 +339,7 @@ class SafetySupervisorNode(ShellNode):
         odom = self.latest.get("odom")
         speed = (odom[1] if odom is not None and t - odom[0] * NS <= sp.encoder_max_age
                  else None)
-        estop = self.estop_topic or self.estop_pressed or self.estop_latch
-        hw_estop = self.estop_hardware or self.estop_hardware_pressed
+        estop, hw_estop = self._estops()
         self.estop_pressed = self.estop_hardware_pressed = False
         req, self.requests = self.requests, {"arm": False, "disarm": False, "reset": False}
         d = self.stage.step(
@@ -376,9 +375,12 @@ class SafetySupervisorNode(ShellNode):
         return {"state": s.state.value, "reason": s.reason,
                 "transitions_total": s.transitions_total, "join.fired": self.join.fired,
                 "join.dropped": self.join.dropped, "join.late": self.join.late,
-                "estop": int(self.estop_topic or self.estop_pressed or self.estop_latch
-                             or self.estop_hardware or self.estop_hardware_pressed),
-                "estop_hardware": int(self.estop_hardware or self.estop_hardware_pressed)}
+                "estop": int(any(self._estops())), "estop_hardware": int(self._estops()[1])}
+
+    def _estops(self) -> tuple:
+        """(software, hardware) e-stop asserted now, a pulse since the last sample included."""
+        return (self.estop_topic or self.estop_pressed or self.estop_latch,
+                self.estop_hardware or self.estop_hardware_pressed)
 
 
 def main(args=None) -> int:
