@@ -20,7 +20,9 @@ def load_yaml(path) -> Any:
     import yaml
     with open(path, encoding="utf-8") as fh:
         try:
-            return yaml.safe_load(fh)
+            # libyaml's loader where PyYAML has it (the same documents, ~10x faster: every node
+            # reads several config files at start-up)
+            return yaml.load(fh, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
         except yaml.YAMLError as e:
             mark = getattr(e, "problem_mark", None)
             where = f": line {mark.line + 1}, column {mark.column + 1}" if mark else ""
