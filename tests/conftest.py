@@ -28,6 +28,17 @@ os.environ["PYTHONPATH"] = os.pathsep.join(_src + [os.environ.get("PYTHONPATH", 
     os.pathsep)
 
 
+def pytest_sessionstart(session):
+    """Byte-compile the source packages once: the tests start hundreds of node processes that
+    import them from the source tree, and where PYTHONDONTWRITEBYTECODE is set (this machine's
+    environment) each of them would compile every module it imports again (0.35 s of CPU for
+    all of them). compileall writes the caches whatever that variable says; Python checks each
+    against its source's mtime and size, so an edited file is compiled afresh."""
+    import compileall
+    for p in _src:
+        compileall.compile_dir(p, quiet=1, workers=1)
+
+
 def pytest_sessionfinish(session, exitstatus):
     """Tests SIGKILL rclpy processes (faults, bag recovery); each leaves a Fast DDS segment in
     /dev/shm. Remove those (only segments no living process holds; twip_bringup.shm_clean)."""
