@@ -54,13 +54,20 @@ def test_state_and_requests_print_their_outcome():
             assert rc == 0 and "estop: balancing -> protective_stop: e-stop" in out, (out, err)
             rc, out, err = _twip(op, "reset")
             assert rc == 1 and "reset: reset refused: e-stop still asserted" in out, (out, err)
-            # (release-estop and the reset after it take the same path: not run, for the time)
             t0 = time.monotonic()
             while not any("reset refused" in ln for ln in lines):  # --follow saw it too
                 assert time.monotonic() - t0 < 30, "".join(lines)
                 op.step()
             follow.send_signal(signal.SIGINT)
             follow.wait(timeout=30)
+            # the latch released: the stop stays until a reset, which is then carried out
+            rc, out, err = _twip(op, "release-estop")
+            assert rc == 0 and out.startswith(
+                "release-estop: the service latch released; state protective_stop until a "
+                "reset"), (out, err)
+            rc, out, err = _twip(op, "reset")
+            assert rc == 0 and "reset: protective_stop -> holding: reset: fault cleared, holding " \
+                "position" in out, (out, err)
         finally:
             if follow.poll() is None:
                 follow.kill()
