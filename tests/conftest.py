@@ -35,8 +35,9 @@ def pytest_sessionstart(session):
     all of them). compileall writes the caches whatever that variable says; Python checks each
     against its source's mtime and size, so an edited file is compiled afresh."""
     import compileall
-    for p in _src:
-        compileall.compile_dir(p, quiet=1, workers=1)
+    import re
+    for p in _src:  # not the setuptools build/ copies
+        compileall.compile_dir(p, quiet=1, workers=1, rx=re.compile(r"[/\\]build[/\\]"))
 
 
 def pytest_sessionfinish(session, exitstatus):

@@ -16,7 +16,7 @@ class _Seen(Exception):
     """Raised from the run's poll hook once the probe's view is complete and steady."""
 
 
-STEADY_S = 2.0  # wall s the probe's view must stay unchanged, all nodes in it, before it counts
+STEADY_S = 3.0  # wall s the probe's view must stay unchanged, all nodes in it, before it counts
 
 
 def _endpoints_while(run, names):

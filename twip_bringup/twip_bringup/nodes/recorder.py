@@ -92,6 +92,7 @@ from twip_msgs_py.qos import qos_profile
 
 NODE_NAME = "recorder"
 DRAIN_S = 25.0  # longest drain after SIGINT/SIGTERM (the launcher waits 30 s for the recorder)
+DRAIN_QUIET_S = 0.5  # the drain ends once this long passes without a message from before the stop
 
 SPECS = [
     ParamSpec("output_dir", "", "bag folder to create (must not exist or be empty); empty: "
@@ -416,21 +417,26 @@ def main(argv=None) -> int:
     try:
         while not stop:
             ex.spin_once(timeout_sec=0.1)
-        # drain: take what is queued until two waits of up to 0.25 s in a row bring no
-        # message published before the stop (one of them may run the flush timer instead), at
-        # most DRAIN_S: a lockstep run can leave the recorder seconds behind; messages of exited
-        # publishers stay queued. A publisher that goes on (a user's `twip teleop` at 20 Hz)
-        # is recorded meanwhile but does not keep the drain going: it did for the full 25 s.
+        # drain: take what is queued until DRAIN_QUIET_S pass without a message published
+        # before the stop, at most DRAIN_S: a lockstep run can leave the recorder seconds
+        # behind; messages of exited publishers stay queued. A publisher that goes on (a user's
+        # `twip teleop` at 20 Hz) is recorded meanwhile but does not keep the drain going: it
+        # did for the full 25 s. The quiet time is measured, not counted in spins (spin_once
+        # returns after any one callback, a live message's too).
         # The publish times are the publishers' wall clocks: on another host with a clock
         # ahead of this one, its backlog could count as live and end the drain early.
-        # Our own /diagnostics stop first (they would keep the drain going).
-        rec.diag_timer.cancel()
+        rec.diag_timer.cancel()  # the final counts go out once, after the drain
         rec.stop_ns = time.time_ns()
-        t_end, idle = time.monotonic() + DRAIN_S, 0
-        while time.monotonic() < t_end and idle < 2:
-            last = rec.backlog_received
-            ex.spin_once(timeout_sec=0.25)
-            idle = idle + 1 if rec.backlog_received == last else 0
+        t_last = time.monotonic()  # when the last message from before the stop came
+        t_end = t_last + DRAIN_S
+        last = rec.backlog_received
+        while True:
+            now = time.monotonic()
+            if now >= t_end or now - t_last >= DRAIN_QUIET_S:
+                break
+            ex.spin_once(timeout_sec=0.05)
+            if rec.backlog_received != last:
+                last, t_last = rec.backlog_received, time.monotonic()
     finally:
         rec.close()
         rec.get_logger().info(f"wrote {rec.received} messages to {rec.writer.dir}")
