@@ -41,6 +41,30 @@ def test_small_sweep_summary():
                                        "mae_deg", "rmse_deg"}
 
 
+def test_the_sweeps_wall_time_leaves_out_loading_the_kernel(monkeypatch):
+    """A fresh install's first sweep compiles the plant kernel (~30 s here): that is reported
+    as kernel_load_s, not inside wall_s (the < 30 s target is the sweep's). The compile cannot
+    be repeated here at will, so a kernel load that takes 1 s stands in for it; the real load
+    still runs (it returns the real kernel's load time plus the second)."""
+    import time
+    from twip_sim import _kernel, sweep
+    calls = []
+
+    def slow_load(parallel=False):
+        calls.append(parallel)
+        time.sleep(1.0)
+        return 1.0 + _kernel.load(parallel)
+
+    monkeypatch.setattr(sweep, "load_kernel", slow_load)
+    t0 = time.perf_counter()
+    out = sweep.run(balance_points_deg=(0.0, 1.0), seeds=(0,), limit=40)
+    total = time.perf_counter() - t0
+    assert calls == [True]  # 80 runs: the batch takes the parallel kernel (PARALLEL_MIN 64)
+    assert out["kernel_load_s"] >= 1.0
+    assert out["wall_s"] >= out["sim_wall_s"] > 0
+    assert out["wall_s"] <= total - 1.0 + 1e-6, (out["wall_s"], total)
+
+
 def test_grid_corners_balance_and_settle_delivered_and_paper():
     """The extreme plants of the 11^3 grid (f_bw 0/1.5/3, l 0.2/0.4, M 13/15) through
     position_hold at balance point 1 deg, with the delivered and the paper's outer loops (the

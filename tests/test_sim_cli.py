@@ -48,6 +48,7 @@ def test_twip_sweep_json(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["plants"] == 3 and out["balanced"] == 3 and out["settled"] == 3
     assert set(out["worst"]) == {"psi", "position"} and out["wall_s"] > 0
+    assert out["kernel_load_s"] >= 0
     assert (tmp_path / "h.png").stat().st_size > 5_000
 
 

@@ -83,10 +83,14 @@ def _design() -> dict:
 
 def _offline() -> dict:
     from twip_sim import bench
-    _say("offline: one 15 s position_hold run, best of 3 ...")
+    _say("offline: loading the compiled plant kernels (the first time after an install numba "
+         "compiles them, ~45 s here) ...")
+    load_s = bench.kernel_load_seconds()
+    _say(f"offline: kernels loaded in {load_s:.1f} s (not part of the figures below); one 15 s "
+         "position_hold run, best of 5 ...")
     rtf = bench.offline_rtf()
     _say(f"offline: {rtf:.0f}x real time; now the 1331-plant sweep ...")
-    return {"offline_rtf": rtf, "sweep_s": bench.sweep_seconds()}
+    return {"kernel_load_s": load_s, "offline_rtf": rtf, "sweep_s": bench.sweep_seconds()}
 
 
 def _graph(realtime_s: float) -> dict:

@@ -5,7 +5,9 @@
 
 --json prints {plants, runs, balanced, settled (plants that balanced / settled in every one of
 their runs), balanced_runs, settled_runs, worst: metrics (as `twip sim --json`),
-worst_position_run, wall_s, ...}.
+worst_position_run, wall_s, kernel_load_s, ...}. ``wall_s`` is the sweep's; loading the
+compiled plant kernel comes before it and is ``kernel_load_s`` (the first run after an install:
+numba compiling it, ~30 s here, once).
 """
 from __future__ import annotations
 
@@ -50,8 +52,9 @@ def run(args) -> int:
     sets = (list(offline.paper_outer_loop_sets()) if args.paper_outer_loops else []) + args.set
     n = len(args.balance_points) * len(args.seeds)
     print(f"twip sweep: the grid x {len(args.balance_points)} balance point(s) x "
-          f"{len(args.seeds)} seed(s) through position_hold ({n} batch run(s); ~6 s each here, "
-          "longer on the first run after an install while numba compiles)", file=sys.stderr)
+          f"{len(args.seeds)} seed(s) through position_hold ({n} batch run(s); ~3-5 s each here, "
+          "plus ~30 s once after an install while numba compiles the plant kernel)",
+          file=sys.stderr)
     try:
         out = sweep.run(args.params, tuple(args.balance_points), tuple(args.seeds),
                         limit=args.limit, noise=False if args.no_noise else None,
@@ -59,6 +62,9 @@ def run(args) -> int:
     except ValueError as e:
         print(f"twip sweep: {e}", file=sys.stderr)
         return 2
+    if out["kernel_load_s"] > 2.0:
+        print(f"twip sweep: compiling the plant kernel took {out['kernel_load_s']:.1f} s (not "
+              "in wall_s; numba cached it on disk for the next runs)", file=sys.stderr)
     if args.limit is not None and args.limit > out["plants"]:
         print(f"twip sweep: note: --limit {args.limit} is more than the grid's {out['plants']} "
               "plants: all of them ran", file=sys.stderr)

@@ -10,10 +10,12 @@ and ``_on_floor`` (the derivative while the floor holds the body) add it (docs/m
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from numba import njit, prange
 
+PARALLEL_MIN = 64  # batches of at least this many plants run on every core (advance_parallel)
 COEFFS = ("m11", "Ml", "m12c", "m22", "Mgl", "i33", "dI", "inv_r", "half_W", "W_r", "nKt",
           "nKe", "f", "nKt_d", "nKe_d", "f_d", "R", "inv_L", "h_rail")
 
@@ -170,3 +172,21 @@ def advance_parallel(X, C, IN, LIM, h, n_sub, t_switch, snap_at, SNAP):
         u = IN[i]
         _advance_one(X[i], C[i], u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], LIM[i, 0],
                      LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i])
+
+
+def load(parallel: bool = False) -> float:
+    """Load a kernel now; the seconds it took. The first call after an install compiles it
+    (here ~16 s for ``advance``, ~30 s for ``advance_parallel``; numba caches the result on
+    disk next to this file), later processes load it in well under a second. Callers that time
+    a run call this first, so that the figure is the run's, not the compiler's (`twip bench`,
+    `twip sweep`). One substep of two resting dummy plants with unit coefficients (the same
+    argument types as PlantSimCore's calls, so the same compiled version)."""
+    kern = advance_parallel if parallel else advance
+    n = 2
+    X = np.zeros((n, 10))
+    C = np.ones((n, len(COEFFS)))  # m12 = Ml - m12c = 0: the mass matrix's determinant is 1
+    IN = np.zeros((n, 8))
+    LIM = np.ascontiguousarray(np.tile([-1.0, 1.0], (n, 1)))
+    t0 = time.perf_counter()
+    kern(X, C, IN, LIM, 1e-3, 1, 0.0, -1, X.copy())
+    return time.perf_counter() - t0

@@ -3,7 +3,12 @@
 - ``offline_rtf()``: one 15 s scenario (position_hold, noise on) run offline, as a multiple of
   real time (target >= 500x on this 2-core machine). The compiled kernel is warmed up first (its
   compilation is cached on disk, but loading it is not part of a run).
-- ``sweep_seconds()``: wall time of the full 1331-plant 15 s position_hold sweep (target < 30 s).
+- ``sweep_seconds()``: wall time of the full 1331-plant 15 s position_hold sweep (target < 30 s),
+  its kernel loaded first.
+- ``kernel_load_seconds()``: what loading both compiled kernels took, reported on its own: on
+  the first run after an install it is numba compiling them (~45 s here), once; before it was
+  split off, a fresh install's first `twip bench` put that compile into ``sweep_s`` (34 s,
+  "not met", for a 4 s sweep).
 """
 from __future__ import annotations
 
@@ -28,15 +33,21 @@ def offline_rtf(scenario: str = "position_hold", repeats: int = 5, clock: str = 
     return sim_s / best
 
 
+def kernel_load_seconds() -> float:
+    """Seconds to load (the first time after an install: compile) both plant kernels."""
+    from ._kernel import load
+    return load(parallel=False) + load(parallel=True)
+
+
 def sweep_seconds(balance_points_deg=(1.0,), seeds=(0,)) -> float:
-    """Wall seconds of the 1331-plant position_hold sweep (default one offset, one seed)."""
+    """Wall seconds of the 1331-plant position_hold sweep (default one offset, one seed): its
+    ``wall_s``, which leaves out loading the compiled kernel."""
     from . import sweep
-    t0 = time.perf_counter()
-    sweep.run(balance_points_deg=balance_points_deg, seeds=seeds)
-    return time.perf_counter() - t0
+    return sweep.run(balance_points_deg=balance_points_deg, seeds=seeds)["wall_s"]
 
 
 def figures() -> dict:
     """The figures under the keys of `twip bench --json` (plus the CPU-time variant)."""
-    return {"offline_rtf": offline_rtf(), "offline_rtf_cpu": offline_rtf(clock="cpu"),
-            "sweep_s": sweep_seconds()}
+    load_s = kernel_load_seconds()
+    return {"kernel_load_s": load_s, "offline_rtf": offline_rtf(),
+            "offline_rtf_cpu": offline_rtf(clock="cpu"), "sweep_s": sweep_seconds()}

@@ -36,7 +36,8 @@ from twip_msgs_py.frames import pitch_yaw_to_quat
 
 from . import model as M
 from ._cfg import SimConfigError
-from ._kernel import advance, advance_parallel, coefficients
+from ._kernel import PARALLEL_MIN, advance, advance_parallel, coefficients
+from ._kernel import load as load_kernel
 from .sensors import EncoderModel, FsrModel, ImuModel, NoiseStream
 
 NS = 1_000_000_000
@@ -133,17 +134,15 @@ class PlantSimCore:
         if np.any(np.abs(self.psi0) >= self.floor):
             raise SimConfigError(f"initial pitch psi0_deg={psi0_deg}: at or beyond the floor "
                                  f"(plant_sim.floor_contact_deg={floor})")
-        self.parallel = (self.n >= 64) if parallel is None else parallel
+        self.parallel = (self.n >= PARALLEL_MIN) if parallel is None else parallel
         self.reset()
         self._warm_up()
 
     def _warm_up(self) -> None:
         """Load the compiled kernel now (numba's on-disk cache, or a compile the first time):
         done at the first apply_and_advance it delayed sample 1 of a realtime run by tens of
-        ms. Runs one substep on copies; the plant's state is untouched."""
-        kern = advance_parallel if self.parallel else advance
-        kern(self.X.copy(), self.C, self._in.copy(), self.lim, self.h, 1, 0.0, -1,
-             self._nosnap.copy())
+        ms. On dummy plants (``_kernel.load``); this plant's state is untouched."""
+        load_kernel(self.parallel)
 
     def reset(self) -> None:
         self.X = np.zeros((self.n, M.N_STATES))

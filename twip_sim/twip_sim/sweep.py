@@ -19,6 +19,8 @@ import numpy as np
 
 from . import metrics as MX
 from . import offline
+from ._kernel import PARALLEL_MIN
+from ._kernel import load as load_kernel
 
 FALL_DEG = 30.0
 
@@ -38,7 +40,9 @@ def run(params="paper", balance_points_deg=(0.0, 1.0), seeds=(0,), scenario="pos
     """The sweep summary: {plants, runs, balanced, settled, worst, wall_s, ...}.
 
     ``balanced`` / ``settled`` count plants that balanced / settled in all their runs (every
-    balance point and seed); ``balanced_runs`` / ``settled_runs`` count runs.
+    balance point and seed); ``balanced_runs`` / ``settled_runs`` count runs. ``wall_s`` leaves
+    out ``kernel_load_s``, loading the compiled plant kernel (the first time after an install,
+    compiling it: ~30 s here, once).
     """
     from .params import load_plant_params
     t0 = time.perf_counter()
@@ -54,6 +58,7 @@ def run(params="paper", balance_points_deg=(0.0, 1.0), seeds=(0,), scenario="pos
     # one noise stream per plant and seed, shared by its balance-point offsets (common random
     # numbers: the offsets are compared on the same noise)
     run_seeds = [int(1_000_003 * c[1] + i) for c in combos for i in idx]
+    load_s = load_kernel(parallel=len(run_seeds) >= PARALLEL_MIN)
     design, control, sim = offline.parse_sets(sets)
     rec = offline.run_batch(scenario, batch, run_seeds, bps, noise=noise, design_cfg=design,
                             control_overrides=control, sim_overrides=sim)
@@ -85,7 +90,8 @@ def run(params="paper", balance_points_deg=(0.0, 1.0), seeds=(0,), scenario="pos
            "settled": int(np.all(settled.reshape(len(combos), n_pl), axis=0).sum()),
            "balanced_runs": int(balanced.sum()), "settled_runs": int(settled.sum()),
            "worst": worst, "worst_position_run": worst_run,
-           "sim_wall_s": float(rec["wall_s"]), "wall_s": time.perf_counter() - t0}
+           "sim_wall_s": float(rec["wall_s"]), "wall_s": time.perf_counter() - t0 - load_s,
+           "kernel_load_s": load_s}
     if hist_path:
         from .plots import histogram
         vals = {"settling time (s)": [m["psi"]["settling_time_s"] if m and m["psi"][
