@@ -6,6 +6,8 @@ PACKAGES := twip_msgs_py twip_control twip_sim twip_drivers twip_bringup
 # DDS discovery stays on this machine unless the caller opts in (docs/deployment.md).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MPLBACKEND ?= Agg
+# One BLAS thread: the threads of a bigger pool only spin after each call (docs/running.md).
+export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: setup install demo test bench design clean
 setup: $(VENV)/.deps-installed install

@@ -18,6 +18,8 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = os.environ.get(
 # 10..49: clear of 0 (the default) and of 50..99, which developers use for runs by hand
 os.environ["ROS_DOMAIN_ID"] = os.environ.get("TWIP_TEST_DOMAIN_ID", str(10 + os.getpid() % 40))
 os.environ.setdefault("MPLBACKEND", "Agg")
+# one BLAS thread, as twip launch and the Makefile set it (docs/running.md, "Suite time")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ["TWIP_CONFIG_DIR"] = str(ROOT / "config")
 
 _src = [str(ROOT / p) for p in PACKAGES]

@@ -151,6 +151,12 @@ def default_env() -> dict:
     # asynchronous sender thread: one thread wake-up less per hop of the sample's chain
     # (measured: lockstep p99 sensor->command 12 -> 6 ms at load ~7; noisy, see the commit)
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+    # OpenBLAS starts a thread per core, and after every BLAS call (the controller design at
+    # a node's start-up: Riccati, Schur) those threads busy-wait ~0.1 s of CPU before they
+    # sleep. The nodes' matrices are 10 x 10 at most and no control step calls BLAS, so the
+    # threads never help; with ten nodes starting on two cores their spin takes CPU from the
+    # others (docs/running.md, "Suite time")
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
     return env
 
 
