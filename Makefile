@@ -35,6 +35,10 @@ install: $(VENV)/.pkgs-installed
 
 $(VENV)/.pkgs-installed: $(VENV)/.deps-installed $(SOURCE_LIST)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall $(addprefix ./,$(PACKAGES))
+	@# numba compiles plant_sim's kernel once per install (~16 s) and caches it: do it here, not
+	@# as a silent pause in the first `make demo` (run from /, so the installed copy is compiled)
+	@echo "compiling the plant kernel for plant_sim (once per install, ~16 s) ..."
+	@cd / && $(abspath $(PY)) -c "from twip_sim._kernel import load; print(f'  done in {load():.1f} s')"
 	@touch $@
 
 # The full node graph (every node its own process) with the simulated plant, in lockstep,

@@ -368,3 +368,13 @@ def test_plant_sim_stamps_every_diagnostics_report_on_sim_time(tmp_path, stop):
     assert stamps[-1] >= samples[-1], (stamps, samples)
     if stop == "end_of_run":
         assert stamps[-1] == len(set(samples)) * period, (stamps, samples)
+
+
+def test_the_kernel_cache_check_sees_a_loaded_kernel():
+    """plant_sim and `twip sweep` announce a compile only when numba's cache lacks the kernel
+    (``_kernel.is_cached``, which reads numba's cache index through a private attribute). After
+    a load the cache holds it: True, not None (None would mean numba changed and the
+    announcement went silent)."""
+    from twip_sim import _kernel
+    _kernel.load(parallel=False)
+    assert _kernel.is_cached(parallel=False) is True

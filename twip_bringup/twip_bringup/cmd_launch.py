@@ -254,7 +254,9 @@ def run(args) -> int:
                               backend=args.backend,
                               node_overrides={"plant_sim": {"faults": faults}}
                               if faults else None)
-            print(f"graph up in {res.startup_s:.2f} s; run took {res.wall_s:.2f} s")
+            first = ("" if res.first_sample_s is None else
+                     f", sample 0 at {res.first_sample_s:.2f} s")
+            print(f"graph up in {res.startup_s:.2f} s{first}; run took {res.wall_s:.2f} s")
         except KeyboardInterrupt:
             interrupted = True
             print("twip launch: interrupted; the graph was stopped", file=sys.stderr)

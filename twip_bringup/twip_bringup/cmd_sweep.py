@@ -42,7 +42,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from twip_sim import offline, sweep
+    from twip_sim import _kernel, offline, sweep
     for opt, vals in (("--balance-points", args.balance_points), ("--seeds", args.seeds)):
         dup = sorted({v for v in vals if vals.count(v) > 1})
         if dup:  # a repeated run would count twice in balanced_runs / runs
@@ -52,9 +52,12 @@ def run(args) -> int:
     sets = (list(offline.paper_outer_loop_sets()) if args.paper_outer_loops else []) + args.set
     n = len(args.balance_points) * len(args.seeds)
     print(f"twip sweep: the grid x {len(args.balance_points)} balance point(s) x "
-          f"{len(args.seeds)} seed(s) through position_hold ({n} batch run(s); ~3-5 s each here, "
-          "plus ~30 s once after an install while numba compiles the plant kernel)",
-          file=sys.stderr)
+          f"{len(args.seeds)} seed(s) through position_hold ({n} batch run(s); ~3-5 s each "
+          "here)", file=sys.stderr)
+    parallel = args.limit is None or args.limit * n >= _kernel.PARALLEL_MIN  # as the batch's
+    if _kernel.is_cached(parallel) is False:
+        print("twip sweep: compiling the plant kernel first (once after an install, ~30 s "
+              "here; numba caches it on disk) ...", file=sys.stderr)
     try:
         out = sweep.run(args.params, tuple(args.balance_points), tuple(args.seeds),
                         limit=args.limit, noise=False if args.no_noise else None,
@@ -63,8 +66,8 @@ def run(args) -> int:
         print(f"twip sweep: {e}", file=sys.stderr)
         return 2
     if out["kernel_load_s"] > 2.0:
-        print(f"twip sweep: compiling the plant kernel took {out['kernel_load_s']:.1f} s (not "
-              "in wall_s; numba cached it on disk for the next runs)", file=sys.stderr)
+        print(f"twip sweep: loading the plant kernel took {out['kernel_load_s']:.1f} s (not in "
+              "wall_s)", file=sys.stderr)
     if args.limit is not None and args.limit > out["plants"]:
         print(f"twip sweep: note: --limit {args.limit} is more than the grid's {out['plants']} "
               "plants: all of them ran", file=sys.stderr)

@@ -225,6 +225,7 @@ class Graph:
         self.tails: dict[str, collections.deque] = {}  # last TAIL_LINES lines per node
         self.t_start = None
         self.run_started = threading.Event()  # plant_sim logged START_MARK: sample 0 is out
+        self.t_run_started = None  # monotonic time of that line
         self._shm_cleaned = False
 
     def start(self) -> None:
@@ -250,6 +251,7 @@ class Graph:
             for line in p.stdout:
                 line = line.rstrip("\n")
                 if name == "plant_sim" and START_MARK in line:
+                    self.t_run_started = time.monotonic()
                     self.run_started.set()
                 self.tails[name].append(line)
                 self.log(f"[{name}] {line}")
@@ -411,6 +413,11 @@ class RunResult:
     codes: dict
     info: dict
     cpu_percent: dict = dataclasses.field(default_factory=dict)
+    # s from the first node's start to plant_sim starting sample 0 (None: it never did). Later
+    # than startup_s (every node in the ROS graph) by the nodes' own start-up after they appear:
+    # the controller design, and plant_sim loading its compiled kernel (~16 s the first run
+    # after an install, while numba compiles it)
+    first_sample_s: Optional[float] = None
 
 
 def run_graph(scenario: str = "walk_assist", mode: str = "lockstep", seed: int = 0,
@@ -506,8 +513,9 @@ def run_graph(scenario: str = "walk_assist", mode: str = "lockstep", seed: int =
     info = {}
     if rec and pathlib.Path(rec + ".json").is_file():
         info = json.loads(pathlib.Path(rec + ".json").read_text())
+    first = (graph.t_run_started - graph.t_start) if graph.t_run_started is not None else None
     return RunResult(scenario, mode, pathlib.Path(rec + ".npz") if rec else None, bag, startup,
-                     wall, codes, info, cpu)
+                     wall, codes, info, cpu, first)
 
 
 def load_record(path) -> tuple:

@@ -174,6 +174,18 @@ def advance_parallel(X, C, IN, LIM, h, n_sub, t_switch, snap_at, SNAP):
                      LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i])
 
 
+def is_cached(parallel: bool = False):
+    """Whether numba's on-disk cache holds a current compile of the kernel (its index exists and
+    matches the source file's stamp): False means the next ``load`` compiles (~16-30 s). None
+    when it cannot tell (this reads numba's cache index through a private attribute; numba is
+    pinned in requirements.txt)."""
+    kern = advance_parallel if parallel else advance
+    try:
+        return bool(kern._cache._cache_file._load_index())
+    except Exception:
+        return None
+
+
 def load(parallel: bool = False) -> float:
     """Load a kernel now; the seconds it took. The first call after an install compiles it
     (here ~16 s for ``advance``, ~30 s for ``advance_parallel``; numba caches the result on

@@ -127,6 +127,7 @@ class PlantSim(ShellNode):
         pp = build_core(self.get_name(), load_plant_params, scfg["params"])
         self.bp = self.sc.balance_point_deg if p["scenario_balance_point"] else \
             scfg["balance_point_deg"]
+        self._load_kernel()
         self.core = build_core(self.get_name(), PlantSimCore, pp,
                                build_core(self.get_name(), load_sim_config, overrides=scfg),
                                devices, self.dt, seed=p["seed"], balance_point_deg=self.bp,
@@ -197,6 +198,19 @@ class PlantSim(ShellNode):
             f"{', '.join(self.wait_for)}")
 
     # ------------------------------------------------------------------ start-up
+    def _load_kernel(self) -> None:
+        """Load the compiled plant kernel before the core needs it, and say so when numba must
+        compile it first (the first run after an install, ~16 s here): that was a silent pause
+        between the other nodes' "ready" and this node's start."""
+        from twip_sim._kernel import is_cached, load
+        log = self.get_logger()
+        if is_cached(parallel=False) is False:
+            log.info("compiling the plant kernel: the first run after an install (~16 s here; "
+                     "numba then caches it on disk) ...")
+            log.info(f"plant kernel compiled in {load(parallel=False):.1f} s")
+        else:
+            load(parallel=False)
+
     def _on_diag(self, d: dict):
         for name, values in d.items():
             if values.get("ready") == "1":
