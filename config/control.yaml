@@ -107,3 +107,5 @@ handrail_intent:
         max_turn_rate_dps: 60.0    # "a swift turn" (Fig. 12d)
         arrive_radius_m: 0.2       # closer: hold the goal heading instead of the bearing
         heading_gate_deg: 10.0     # drive forward only when facing the goal within this
+        max_turn_accel_dps2: 180.0 # yaw-rate command slew, deg/s^2: heading_gain x
+                                   # max_turn_rate_dps, so only steps are limited (a new goal)

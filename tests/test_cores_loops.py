@@ -279,7 +279,7 @@ def test_steering_unwraps_and_integrates_the_rate():
 
 
 def test_goto_planner_turns_first_then_drives():
-    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 0.025)
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.025)
     c = g.step(0.0, 0.0, 0.0, 1.0, 1.0, math.pi / 4)
     assert c.v == 0.0 and c.yaw_rate > 0  # heading error 45 deg: turn left first
     for _ in range(100):
@@ -307,10 +307,33 @@ def test_goto_planner_turns_first_then_drives():
     assert c.heading_error == pytest.approx(-math.pi / 4, abs=1e-12)  # the bearing again
     assert c.yaw_rate == pytest.approx(-math.radians(60.0), abs=1e-12)  # sat(3 e_h)
     # a fresh planner more than 3 radii past the goal does not latch: it turns round
-    g2 = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 0.025)
+    g2 = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.025)
     c = g2.step(1.5, 1.5, math.pi / 4, 1.0, 1.0, math.pi / 4)
     assert not g2.arrived and abs(c.heading_error) == pytest.approx(math.pi, abs=1e-12)
     assert c.v == 0.0
+
+
+def test_goto_yaw_rate_command_is_slew_limited_and_continues_from_what_was_followed():
+    """A new goal 45 deg to the left stepped the yaw-rate command from 0 to 60 deg/s in one
+    sample (the robot's yaw acceleration peaked at 876 deg/s^2 in the goto scenario); it now
+    rises at max_turn_accel_dps2, and after the loops followed another command (a protective
+    stop's ramp, IntentCore.follow) it continues from that one."""
+    import types
+    dt = 0.025
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, dt)
+    rates = [g.step(0.0, 0.0, 0.0, 1.0, 1.0, math.pi / 4).yaw_rate for _ in range(20)]
+    step = math.radians(180.0) * dt  # 4.5 deg/s per sample
+    assert rates[0] == pytest.approx(step, abs=1e-12)
+    assert np.diff(rates)[:12] == pytest.approx(step, abs=1e-12)  # 60 deg/s in 13.3 samples
+    assert rates[-1] == pytest.approx(math.radians(60.0), abs=1e-12)  # then the saturation
+    params = CC.load_control_config()["handrail_intent"]["intent"]
+    intent = IntentCore.from_params(params, dt=dt)
+    intent.set_goal(1.0, 1.0, math.pi / 4)
+    intent.follow(0.0, -0.5)  # the loops followed a turn to the right
+    pose = types.SimpleNamespace(x=0.0, y=0.0, yaw=0.0)
+    r = intent.step(0.0, 0.0, pose).yaw_rate_ff
+    limit = math.radians(params["goto"]["max_turn_accel_dps2"]) * dt  # the configured slew
+    assert r == pytest.approx(-0.5 + limit, abs=1e-12)  # from -0.5 rad/s towards +60 deg/s
 
 
 def test_config_errors_name_the_key():

@@ -68,7 +68,8 @@ def _intent() -> dict:
         out[f"intent.{k}"] = _pos(hi)
     for k, hi in (("distance_gain", None), ("heading_gain", None), ("max_speed_mps", 10.0),
                   ("max_accel_mps2", 100.0), ("max_turn_rate_dps", 2000.0),
-                  ("arrive_radius_m", 1000.0), ("heading_gate_deg", 360.0)):
+                  ("arrive_radius_m", 1000.0), ("heading_gate_deg", 360.0),
+                  ("max_turn_accel_dps2", None)):
         out[f"intent.goto.{k}"] = (POSITIVE, hi)
     return out
 

@@ -7,7 +7,11 @@ rate proportional to the heading error toward the goal (the bearing while farthe
 heading. The cascade integrates the speed into its hold point and the steering loop integrates the
 yaw rate into its heading reference, so the robot settles exactly where the commands vanish: on
 the goal (in odometry) with the goal heading. Commands are saturated at ``max_speed_mps`` (the
-paper's |V_ref| <= 0.3 m/s, Section 4.2) and ``max_turn_rate_dps``.
+paper's |V_ref| <= 0.3 m/s, Section 4.2) and ``max_turn_rate_dps``, and slew-limited by
+``max_accel_mps2`` and ``max_turn_accel_dps2``. The yaw-rate limit (default heading_gain x
+max_turn_rate_dps: the proportional law's own largest yaw acceleration) removes the steps only:
+a new goal, the switch from the bearing to the goal heading, a reset, each of which stepped the
+command from 0 to 60 deg/s in one sample.
 """
 from __future__ import annotations
 
@@ -17,7 +21,7 @@ from typing import Any, Mapping, NamedTuple
 from ._util import check_keys, number, sat, wrap_pi
 
 KEYS = ("distance_gain", "heading_gain", "max_speed_mps", "max_accel_mps2",
-        "max_turn_rate_dps", "arrive_radius_m", "heading_gate_deg")
+        "max_turn_rate_dps", "arrive_radius_m", "heading_gate_deg", "max_turn_accel_dps2")
 
 
 class GotoCommand(NamedTuple):
@@ -29,13 +33,15 @@ class GotoCommand(NamedTuple):
 
 class GotoPlanner:
     def __init__(self, distance_gain, heading_gain, max_speed_mps, max_accel_mps2,
-                 max_turn_rate_dps, arrive_radius_m, heading_gate_deg, dt):
+                 max_turn_rate_dps, arrive_radius_m, heading_gate_deg, max_turn_accel_dps2,
+                 dt):
         self.kd, self.kh = float(distance_gain), float(heading_gain)
         self.v_max = float(max_speed_mps)
         self.dv = float(max_accel_mps2) * dt
         self.r_max = math.radians(max_turn_rate_dps)
         self.r_arrive = float(arrive_radius_m)
         self.gate = math.radians(heading_gate_deg)
+        self.dr = math.radians(max_turn_accel_dps2) * dt
         self.reset()
 
     @classmethod
@@ -46,6 +52,7 @@ class GotoPlanner:
 
     def reset(self) -> None:
         self.v = 0.0
+        self.r = 0.0  # the slew-limited commands of the last sample
         self.arrived = False
 
     def step(self, x, y, yaw, gx, gy, gyaw) -> GotoCommand:
@@ -64,4 +71,5 @@ class GotoPlanner:
         v_des = sat(self.kd * along, self.v_max) if abs(e_h) < self.gate else 0.0
         # acceleration limit: the balance/velocity loops follow a smooth speed profile
         self.v = self.v + sat(v_des - self.v, self.dv)
-        return GotoCommand(self.v, sat(self.kh * e_h, self.r_max), dist, e_h)
+        self.r = self.r + sat(sat(self.kh * e_h, self.r_max) - self.r, self.dr)
+        return GotoCommand(self.v, self.r, dist, e_h)

@@ -125,7 +125,7 @@ class IntentCore:
                 raise ParamError(f"intent: follow {name}={v!r} is not finite")
         self.v, self.r = float(v_ff), float(yaw_rate_ff)
         if self.mode == "goto":
-            self.goto.v = float(v_ff)  # its speed slew (its yaw rate has none)
+            self.goto.v, self.goto.r = float(v_ff), float(yaw_rate_ff)  # its slews
 
     def set_goal(self, x: float, y: float, yaw: float) -> None:
         """A go-to goal in the odom frame (m, m, rad): switches to go-to mode."""
