@@ -20,7 +20,7 @@ $(VENV)/.deps-installed: requirements.txt
 # Regular (non-editable) install: editable installs carry no data files, so `ros2 run` and
 # the ament index would not see the packages (docs/running.md). Only when a source, config or
 # launch file changed: a forced reinstall on every make also replaced the packages under
-# running processes and dropped numba's compiled-kernel cache (the next sweep recompiled).
+# running processes.
 SOURCES := $(shell find $(PACKAGES) config tools -type f \( -name '*.py' -o -name '*.yaml' \
 	-o -name '*.cfg' -o -name 'package.xml' -o -path '*/resource/*' \) -not -path '*/build/*' \
 	-not -path '*/__pycache__/*' -not -path '*.egg-info/*' 2>/dev/null)
@@ -35,10 +35,10 @@ install: $(VENV)/.pkgs-installed
 
 $(VENV)/.pkgs-installed: $(VENV)/.deps-installed $(SOURCE_LIST)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall $(addprefix ./,$(PACKAGES))
-	@# numba compiles plant_sim's kernel once per install (~16 s) and caches it: do it here, not
-	@# as a silent pause in the first `make demo` (run from /, so the installed copy is compiled)
-	@echo "compiling the plant kernel for plant_sim (once per install, ~16 s) ..."
-	@cd / && $(abspath $(PY)) -c "from twip_sim._kernel import load; print(f'  done in {load():.1f} s')"
+	@# numba compiles plant_sim's kernel in a new venv or after _kernel.py changed (~16 s) and
+	@# caches it (keyed by the source's content): do it here, not as a silent pause in the first
+	@# `make demo` (run from /, so that the installed copy is compiled)
+	@cd / && $(abspath $(PY)) -m twip_sim._kernel
 	@touch $@
 
 # The full node graph (every node its own process) with the simulated plant, in lockstep,

@@ -49,9 +49,10 @@ def test_launch_records_and_prints_the_table2_summary(tmp_path):
         "t=1.900 s" in out and "-> protective_stop: hardware e-stop" in out, out[-3000:]
     assert "| pitch psi" in out and "| position P" in out
     assert "[plant_sim]" in out and "[mixer]" in out  # node logs, prefixed
-    # when the graph was up and when sample 0 went out (later: the nodes' own start-up)
+    # when the launcher saw every node and when sample 0 went out: two events nothing orders
+    # (plant_sim's own discovery may see the graph before the launcher's probe does)
     up = re.search(r"graph up in ([0-9.]+) s, sample 0 at ([0-9.]+) s; run took", out)
-    assert up and 0 < float(up[1]) <= float(up[2]), out[-3000:]
+    assert up and float(up[1]) > 0 and float(up[2]) > 0, out[-3000:]
     assert (run_dir / "bag" / "metadata.yaml").is_file()
     assert f"bag:    {run_dir / 'bag'}" in out
     assert (run_dir / "plots" / "position_hold.png").is_file()

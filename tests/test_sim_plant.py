@@ -370,11 +370,24 @@ def test_plant_sim_stamps_every_diagnostics_report_on_sim_time(tmp_path, stop):
         assert stamps[-1] == len(set(samples)) * period, (stamps, samples)
 
 
-def test_the_kernel_cache_check_sees_a_loaded_kernel():
-    """plant_sim and `twip sweep` announce a compile only when numba's cache lacks the kernel
-    (``_kernel.is_cached``, which reads numba's cache index through a private attribute). After
-    a load the cache holds it: True, not None (None would mean numba changed and the
-    announcement went silent)."""
+def test_the_kernel_cache_check_tells_a_loaded_kernel_from_a_stale_one(monkeypatch):
+    """plant_sim, make setup and `twip sweep` announce a compile only when numba's cache lacks
+    the kernel (``_kernel.is_cached``, reading numba's cache index through a private attribute).
+    After a load the cache holds it: True, not None (None would mean numba changed and the
+    announcement went silent); with the source's stamp changed (an edited _kernel.py) the index
+    no longer matches: False."""
     from twip_sim import _kernel
     _kernel.load(parallel=False)
     assert _kernel.is_cached(parallel=False) is True
+    monkeypatch.setattr(_kernel.advance._cache._cache_file, "_source_stamp", b"edited")
+    assert _kernel.is_cached(parallel=False) is False
+
+
+def test_the_kernel_load_compiles_the_version_the_plant_calls():
+    """``_kernel.load`` warms the kernel up on dummy arrays: their types must be those of
+    PlantSimCore's own call, or the first step would compile a second version (~16 s) in the
+    middle of a run."""
+    from twip_sim import _kernel, offline
+    sc, st, _ = offline.build("position_hold")
+    st.plant.apply_and_advance(0.0, 0.0)
+    assert len(_kernel.advance.signatures) == 1, _kernel.advance.signatures

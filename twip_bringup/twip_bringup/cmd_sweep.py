@@ -6,7 +6,7 @@
 --json prints {plants, runs, balanced, settled (plants that balanced / settled in every one of
 their runs), balanced_runs, settled_runs, worst: metrics (as `twip sim --json`),
 worst_position_run, wall_s, kernel_load_s, ...}. ``wall_s`` is the sweep's; loading the
-compiled plant kernel comes before it and is ``kernel_load_s`` (the first run after an install:
+compiled plant kernel comes before it and is ``kernel_load_s`` (the first run in a new venv:
 numba compiling it, ~30 s here, once).
 """
 from __future__ import annotations
@@ -54,11 +54,12 @@ def run(args) -> int:
     print(f"twip sweep: the grid x {len(args.balance_points)} balance point(s) x "
           f"{len(args.seeds)} seed(s) through position_hold ({n} batch run(s); ~3-5 s each "
           "here)", file=sys.stderr)
-    parallel = args.limit is None or args.limit * n >= _kernel.PARALLEL_MIN  # as the batch's
-    if _kernel.is_cached(parallel) is False:
-        print("twip sweep: compiling the plant kernel first (once after an install, ~30 s "
-              "here; numba caches it on disk) ...", file=sys.stderr)
     try:
+        offline.parse_sets(sets)  # a bad --set is refused before a compile is announced
+        plants = sweep.grid_size() if args.limit is None else min(args.limit, sweep.grid_size())
+        if _kernel.is_cached(sweep.uses_parallel_kernel(plants * n)) is False:
+            print("twip sweep: compiling the plant kernel first (a new venv or a changed "
+                  "_kernel.py: ~30 s here, once; numba caches it) ...", file=sys.stderr)
         out = sweep.run(args.params, tuple(args.balance_points), tuple(args.seeds),
                         limit=args.limit, noise=False if args.no_noise else None,
                         hist_path=args.hist or None, sets=sets)

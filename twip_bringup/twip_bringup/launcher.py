@@ -151,9 +151,9 @@ def default_env() -> dict:
     # asynchronous sender thread: one thread wake-up less per hop of the sample's chain
     # (measured: lockstep p99 sensor->command 12 -> 6 ms at load ~7; noisy, see the commit)
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
-    # OpenBLAS starts a thread per core, and after every BLAS call (the controller design at
-    # a node's start-up: Riccati, Schur) those threads busy-wait ~0.1 s of CPU before they
-    # sleep. The nodes' matrices are 10 x 10 at most and no control step calls BLAS, so the
+    # OpenBLAS starts a thread per core, and after the last BLAS call (the controller design
+    # at a node's start-up: Riccati, Schur) its extra thread busy-waits, measured 0.11 s of
+    # CPU, before it sleeps. The nodes' matrices are 10 x 10 at most and no control step calls BLAS, so the
     # threads never help; with ten nodes starting on two cores their spin takes CPU from the
     # others (docs/running.md, "Suite time")
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -413,10 +413,10 @@ class RunResult:
     codes: dict
     info: dict
     cpu_percent: dict = dataclasses.field(default_factory=dict)
-    # s from the first node's start to plant_sim starting sample 0 (None: it never did). Later
-    # than startup_s (every node in the ROS graph) by the nodes' own start-up after they appear:
-    # the controller design, and plant_sim loading its compiled kernel (~16 s the first run
-    # after an install, while numba compiles it)
+    # s from the first node's start to plant_sim starting sample 0 (None: it never did). Not
+    # ordered with startup_s (the launcher's probe seeing every node): plant_sim starts once its
+    # own discovery matched every endpoint, often before the probe sees the last node (3.31 s
+    # against 3.90 s measured), and much later when it must first compile its kernel (23.6 s)
     first_sample_s: Optional[float] = None
 
 

@@ -187,9 +187,10 @@ def is_cached(parallel: bool = False):
 
 
 def load(parallel: bool = False) -> float:
-    """Load a kernel now; the seconds it took. The first call after an install compiles it
-    (here ~16 s for ``advance``, ~30 s for ``advance_parallel``; numba caches the result on
-    disk next to this file), later processes load it in well under a second. Callers that time
+    """Load a kernel now; the seconds it took. The first call in a new venv, or after this file
+    changed, compiles it (here 16-18 s for ``advance``, 30-38 s for ``advance_parallel``; numba
+    caches the result next to this file, keyed by its content), later processes load it in
+    well under a second. Callers that time
     a run call this first, so that the figure is the run's, not the compiler's (`twip bench`,
     `twip sweep`). One substep of two resting dummy plants with unit coefficients (the same
     argument types as PlantSimCore's calls, so the same compiled version)."""
@@ -202,3 +203,15 @@ def load(parallel: bool = False) -> float:
     t0 = time.perf_counter()
     kern(X, C, IN, LIM, 1e-3, 1, 0.0, -1, X.copy())
     return time.perf_counter() - t0
+
+
+def main() -> None:
+    """``python -m twip_sim._kernel`` (make setup): load plant_sim's kernel now, compiling it
+    first when numba's cache lacks it, and say which."""
+    if is_cached(parallel=False) is False:
+        print("compiling the plant kernel for plant_sim (~16 s) ...", flush=True)
+    print(f"plant kernel loaded in {load(parallel=False):.1f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -6,7 +6,8 @@
 - ``sweep_seconds()``: wall time of the full 1331-plant 15 s position_hold sweep (target < 30 s),
   its kernel loaded first.
 - ``kernel_load_seconds()``: what loading both compiled kernels took, reported on its own: on
-  the first run after an install it is numba compiling them (~45 s here), once; before it was
+  the first run in a new venv (or after `_kernel.py` changed) it is numba compiling them
+  (46-56 s here), once; before it was
   split off, a fresh install's first `twip bench` put that compile into ``sweep_s`` (34 s,
   "not met", for a 4 s sweep).
 """
@@ -34,7 +35,7 @@ def offline_rtf(scenario: str = "position_hold", repeats: int = 5, clock: str = 
 
 
 def kernel_load_seconds() -> float:
-    """Seconds to load (the first time after an install: compile) both plant kernels."""
+    """Seconds to load (the first time in a new venv: compile) both plant kernels."""
     from ._kernel import load
     return load(parallel=False) + load(parallel=True)
 

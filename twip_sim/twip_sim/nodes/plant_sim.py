@@ -127,11 +127,21 @@ class PlantSim(ShellNode):
         pp = build_core(self.get_name(), load_plant_params, scfg["params"])
         self.bp = self.sc.balance_point_deg if p["scenario_balance_point"] else \
             scfg["balance_point_deg"]
-        self._load_kernel()
+        # the core checks its configuration, then loads the compiled kernel; numba compiles it
+        # first in a new venv or after _kernel.py changed (~16 s here), which was a silent pause
+        # between the other nodes' "ready" and this node's start: say so
+        from twip_sim._kernel import is_cached
+        compiling = is_cached(parallel=False) is False
+        if compiling:
+            self.get_logger().info("compiling the plant kernel (a new venv or a changed "
+                                   "_kernel.py: ~16 s here; numba then caches it) ...")
+        t0 = time.monotonic()
         self.core = build_core(self.get_name(), PlantSimCore, pp,
                                build_core(self.get_name(), load_sim_config, overrides=scfg),
                                devices, self.dt, seed=p["seed"], balance_point_deg=self.bp,
                                psi0_deg=self.sc.psi0_deg)
+        if compiling:
+            self.get_logger().info(f"plant kernel compiled in {time.monotonic() - t0:.1f} s")
         self.n = self.sc.n_samples(self.dt)
         from twip_sim.faults import FaultProgram
         self.faults = build_core(self.get_name(), FaultProgram.from_spec, p["faults"])
@@ -196,20 +206,6 @@ class PlantSim(ShellNode):
             f"scenario {self.sc.name} ({self.n} samples, {self.n * self.dt:.1f} s), mode "
             f"{p['mode']}, seed {p['seed']}, balance point {self.bp} deg; waiting for "
             f"{', '.join(self.wait_for)}")
-
-    # ------------------------------------------------------------------ start-up
-    def _load_kernel(self) -> None:
-        """Load the compiled plant kernel before the core needs it, and say so when numba must
-        compile it first (the first run after an install, ~16 s here): that was a silent pause
-        between the other nodes' "ready" and this node's start."""
-        from twip_sim._kernel import is_cached, load
-        log = self.get_logger()
-        if is_cached(parallel=False) is False:
-            log.info("compiling the plant kernel: the first run after an install (~16 s here; "
-                     "numba then caches it on disk) ...")
-            log.info(f"plant kernel compiled in {load(parallel=False):.1f} s")
-        else:
-            load(parallel=False)
 
     def _on_diag(self, d: dict):
         for name, values in d.items():
