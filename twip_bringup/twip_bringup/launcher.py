@@ -409,7 +409,7 @@ class RunResult:
     record: Optional[pathlib.Path]
     bag: Optional[pathlib.Path]
     startup_s: float
-    wall_s: float
+    wall_s: float  # s from sample 0 (plant_sim's start line) to plant_sim's exit
     codes: dict
     info: dict
     cpu_percent: dict = dataclasses.field(default_factory=dict)
@@ -502,7 +502,10 @@ def run_graph(scenario: str = "walk_assist", mode: str = "lockstep", seed: int =
                 every(graph)
 
         graph.wait_exit("plant_sim", timeout=limit, every=poll)
-        wall = time.monotonic() - t0
+        # the run from sample 0 on: plant_sim may start before the probe above saw every node
+        # (a short run was then reported as taking 0.00 s)
+        wall = time.monotonic() - (graph.t_run_started if graph.t_run_started is not None
+                                   else t0)
         codes = graph.stop(order=(RECORDER.name,))
     cpu = {n: round(100.0 * (cpu1[n] - cpu0[n]) / max(t_cpu[n] - t0, 1e-9), 1)
            for n in cpu1 if n in cpu0}
