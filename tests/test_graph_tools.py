@@ -329,6 +329,28 @@ def test_the_run_summary_counts_commands_beyond_the_certified_varying_delay():
     assert "2 of 5 beyond the 15 ms certified for a varying delay" in text
 
 
+def test_the_run_summary_says_when_p_measures_travel_not_a_hold_error():
+    """A walk's P "overshoot" is the distance walked (the demo printed 5623 mm): the summary
+    says so under the table for a scenario that moves the robot, and not for one that holds
+    position (Table 2's own) or a bag of an unknown scenario."""
+    from twip_bringup.cmd_launch import summary_lines
+    from twip_sim.scenarios import POSITION_NOTE
+    m = {"psi": dict.fromkeys(("rise_time_s", "settling_time_s", "overshoot_deg", "mae_deg",
+                               "rmse_deg")),
+         "position": {"overshoot_mm": 5623.0, "mae_mm": 5590.0, "rmse_mm": 5590.0}}
+
+    def text(scenario):
+        info = {"scenario": scenario, "mode": "lockstep", "seed": 0, "samples": 6,
+                "dt": 0.025, "wall_s": 0.15, "missed_deadlines": 0}
+        return "\n".join(summary_lines(m, info))
+    for moving in ("walk_assist", "goto", "velocity", "balance", "interactive"):
+        out = text(moving)
+        assert POSITION_NOTE in out, moving
+        assert out.index("| position P") < out.index(POSITION_NOTE)  # right under the table
+    for holding in ("position_hold", "push", "not_a_scenario"):
+        assert POSITION_NOTE not in text(holding), holding
+
+
 def _node_with_config(tmp_path, module, edit):
     """Run node ``module`` on a copy of config/ changed by ``edit(control_yaml_text)``."""
     import os

@@ -634,6 +634,7 @@ def run(args) -> int:
                 res["plot_paper"] = str(paper)
         results.append(res)
         if not args.json:
+            from twip_sim.scenarios import position_note
             p, q = res["metrics"]["psi"], res["metrics"]["position"]
             print(f"{bag} ({res['source']}, {res['samples']} samples, {res['duration_s']:.2f} s)"
                   f"\n  psi: rise {_fmt(p['rise_time_s'], 's')}  settling "
@@ -641,6 +642,8 @@ def run(args) -> int:
                   f"  MAE {_fmt(p['mae_deg'], 'deg')}  RMSE {_fmt(p['rmse_deg'], 'deg')}"
                   f"\n  P:   overshoot {_fmt(q['overshoot_mm'], 'mm')}  MAE "
                   f"{_fmt(q['mae_mm'], 'mm')}  RMSE {_fmt(q['rmse_mm'], 'mm')}"
+                  + (f"\n       ({note})" if (note := position_note(res.get("scenario")))
+                     else "")
                   + _figures_line(res["metrics"])
                   + (f"\n  rejected: {res['rejected']}" if res["rejected"] else "")
                   + (f"\n  plot: {res['plot']}" if "plot" in res else "")

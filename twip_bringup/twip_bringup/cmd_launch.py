@@ -189,6 +189,10 @@ def summary_lines(metrics: dict, info: dict, delay: dict | None = None) -> list:
              f"{_v(p['rmse_deg'], 'deg')} |",
              f"| position P | - | - | {_v(pos['overshoot_mm'], 'mm')} | "
              f"{_v(pos['mae_mm'], 'mm')} | {_v(pos['rmse_mm'], 'mm')} |", ""]
+    from twip_sim.scenarios import position_note
+    note = position_note(info["scenario"])
+    if note:
+        lines[-1:-1] = [f"({note})"]
     extra = {k: v for k, v in metrics.items() if k not in ("psi", "position", "psi_target_deg")}
     for k, v in extra.items():
         lines.append(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")

@@ -30,6 +30,8 @@ class Scenario:
     goal: Optional[tuple] = None      # (t, x, y, yaw) issued at the first sample t_k >= t
     pushes: tuple = ()                # ((t0, t1, force_n, height_m), ...)
     windows: dict = dataclasses.field(default_factory=dict)  # named analysis windows (t0, t1)
+    holds_position: bool = False      # the robot is to stay put: P's Table 2 metrics are a hold
+    #                                   error (otherwise they measure the distance travelled)
 
     def hand_forces_at(self, t: float) -> tuple:
         """(F_l, F_r) in N at time t (forward push positive)."""
@@ -75,14 +77,15 @@ SCENARIOS = {
         "Fig. 6", psi0_deg=-9.5, loops="velocity"),
     "position_hold": Scenario(
         "position_hold", 15.0, "position loop, P_ref = 0, from psi(0) = -9.5 deg (Table 2)",
-        "Fig. 8, Table 2", psi0_deg=-9.5, loops="position"),
+        "Fig. 8, Table 2", psi0_deg=-9.5, loops="position", holds_position=True),
     "goto": Scenario(
         "goto", 60.0, "balanced, then at t = 10 s a target 1 m away at 45 deg forward-left",
         "Fig. 12", psi0_deg=1.0, intent_mode="goto",
         goal=(10.0, math.cos(_D45), math.sin(_D45), _D45), windows={"final": (50.0, 60.0)}),
     "push": Scenario(
         "push", 25.0, "holding position, a 30 N push for 0.2 s at handrail height at t = 5 s",
-        "(issue 6: a push at handrail height)", psi0_deg=1.0, pushes=((5.0, 5.2, 30.0, 0.75),)),
+        "(issue 6: a push at handrail height)", psi0_deg=1.0, pushes=((5.0, 5.2, 30.0, 0.75),),
+        holds_position=True),
     "walk_assist": Scenario(
         "walk_assist", 34.0, "push 15 N (walk), let go; twist -0.5 Nm with F_r < 2 N (turn right "
         "on the spot, 90 deg); walk again; let go (stop, hold)", "Fig. 14", psi0_deg=1.0,
@@ -95,6 +98,20 @@ SCENARIOS = {
         windows={"walk": (6.0, 10.0), "turn": (13.5, 17.5), "release": (25.0, 34.0),
                  "hold": (31.0, 34.0)}),
 }
+
+
+POSITION_NOTE = ("P's overshoot / MAE / RMSE are Table 2's hold metrics; this scenario moves "
+                 "the robot, so they measure the distance travelled, not a hold error")
+
+
+def position_note(name: str) -> Optional[str]:
+    """The caveat a summary prints under P's Table 2 metrics when the run's scenario moves the
+    robot (a walk gave "overshoot 5623 mm"), None when it holds position or is unknown (a bag
+    without a scenario). ``interactive`` (plant_sim, no script) is a user walking it."""
+    sc = SCENARIOS.get(name)
+    if sc is None:
+        return POSITION_NOTE if name == "interactive" else None
+    return None if sc.holds_position else POSITION_NOTE
 
 
 def get(name: str) -> Scenario:
