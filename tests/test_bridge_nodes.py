@@ -368,7 +368,11 @@ def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
     g.wait(lambda: g.hw_estop[-1:] == [False], "the released input on /safety/hardware_estop")
     seen = len(g.hw_estop)
     g.call("/device_emulator/fault/mcu_estop_on")
-    for k in (45, 46):
+    # three samples: mcu_bridge's /diagnostics go out every other sample (0.05 s here), on
+    # either parity, so a report after the first e-stopped frame is read needs samples 45-47
+    # (with 45 and 46 only, a report due at 47 left the test waiting for sim time that never
+    # came: seen once in a full run, the last report showing frame 44)
+    for k in (45, 46, 47):
         g.publish_sample(k)
         g.wait(lambda: k * T_NS in g.enc and k * T_NS in g.imu, f"the readings of sample {k}")
         g.command(k, 0.5, -0.5)
@@ -377,7 +381,7 @@ def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
     _diag(g, "mcu_bridge", "mcu.estop", lambda v: v == 1, "== 1 (status bit 2)")
     g.wait(lambda: g.hw_estop[seen:] == [True], "the asserted input on /safety/hardware_estop")
     g.call("/device_emulator/fault/mcu_estop_off")
-    _run_samples(g, range(47, 51))
+    _run_samples(g, range(48, 51))
     _diag(g, "mcu_bridge", "mcu.estop", lambda v: v == 0, "== 0")
     g.wait(lambda: g.hw_estop[seen:] == [True, False], "the release on /safety/hardware_estop")
 
