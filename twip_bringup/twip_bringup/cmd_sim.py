@@ -1,7 +1,7 @@
 """`twip sim`: run one scenario offline (the same cores as the ROS graph) and report.
 
     twip sim --scenario NAME [--params paper|table1] [--balance-point DEG] [--seed N]
-             [--plot FILE] [--json] [--no-noise] [--set KEY=VALUE ...] [--paper-outer-loops]
+             [--plot FILE] [--json] [--no-noise] [--set KEY=VALUE]... [--paper-outer-loops]
 
 --json prints one object: scenario, params, seed, balance_point_deg, metrics (psi:
 rise_time_s, settling_time_s, overshoot_deg, mae_deg, rmse_deg; position: overshoot_mm, mae_mm,

@@ -1,7 +1,7 @@
 """`twip sweep`: the 11^3 plant grid of Section 3 x balance points x seeds through position_hold.
 
     twip sweep [--json] [--params paper] [--balance-points 0 1] [--seeds 0] [--hist FILE]
-               [--limit N] [--no-noise] [--set KEY=VALUE ...] [--paper-outer-loops]
+               [--limit N] [--no-noise] [--set KEY=VALUE]... [--paper-outer-loops]
 
 --json prints {plants, runs, balanced, settled (plants that balanced / settled in every one of
 their runs), balanced_runs, settled_runs, worst: metrics (as `twip sim --json`),
