@@ -292,10 +292,14 @@ class Graph:
                 raise NodeDied(name, code, self.tails.get(name, ()))
 
     def wait_in_graph(self, names: Sequence[str], timeout: float = 30.0,
-                      may_finish: Sequence[str] = ("plant_sim",)) -> float:
+                      may_finish: Sequence[str] = ("plant_sim",),
+                      every: Optional[Callable[[], None]] = None) -> float:
         """Poll the ROS graph until every node name is visible; returns the seconds since start.
 
-        A node of ``may_finish`` that already exited 0 (a short run) counts as seen."""
+        A node of ``may_finish`` that already exited 0 (a short run) counts as seen. ``every``
+        is called at each poll, as in ``wait_exit``: the run may already be going (plant_sim
+        starts once its own discovery matched every endpoint, often before this probe sees the
+        last node)."""
         import rclpy
         ctx = rclpy.Context()
         rclpy.init(context=ctx)
@@ -304,6 +308,8 @@ class Graph:
                                      start_parameter_services=False)
             t0 = time.monotonic()
             while True:
+                if every:
+                    every()
                 seen = set(node.get_node_names())
                 seen |= {n for n in may_finish if n in self.procs and self.procs[n].poll() == 0}
                 missing = [n for n in names if n not in seen]
@@ -430,9 +436,10 @@ def run_graph(scenario: str = "walk_assist", mode: str = "lockstep", seed: int =
     """Start the graph, run one scenario to its end, stop everything; raises NodeDied.
 
     ``node_overrides``: {node: {param: value}} on top of the scenario's (also for the recorder).
-    ``every(graph)`` is called at each supervision poll (50 ms) while the run goes on, e.g. to
-    sample the processes' memory (``graph.pids()``) or to print progress; ``graph.run_started``
-    tells whether sample 0 is out.
+    ``every(graph)`` is called at each supervision poll (50 ms) from the processes' start to the
+    run's end (also while the launcher waits to see every node: sample 0 may come first), e.g.
+    to sample the processes' memory (``graph.pids()``) or to print progress;
+    ``graph.run_started`` tells whether sample 0 is out.
     ``backend``: ``sim`` (plant_sim publishes the device topics) or ``emulated`` (the plant behind
     the pty device emulators and the serial bridges: twip_drivers.emulated_graph's process list,
     remaps and parameters; the pty links go to ``<run_dir>/devices``)."""
@@ -477,7 +484,6 @@ def run_graph(scenario: str = "walk_assist", mode: str = "lockstep", seed: int =
 
     graph = Graph(specs, argv, log=log, log_dir=run_dir / "logs" if run_dir else None)
     with graph:
-        startup = graph.wait_in_graph([s.name for s in specs], timeout=ready_timeout)
         t0 = time.monotonic()
         cpu0, cpu1, t_cpu = {}, {}, {}
 
@@ -501,6 +507,13 @@ def run_graph(scenario: str = "walk_assist", mode: str = "lockstep", seed: int =
             if every is not None:
                 every(graph)
 
+        # the hooks run from the start: sample 0 may come before the probe sees every node
+        # (a fault test whose hook must act during a 3 s pause at 2 s of sim time depended on
+        # the probe's discovery being quick)
+        startup = graph.wait_in_graph([s.name for s in specs], timeout=ready_timeout,
+                                      every=poll)
+        if not cpu0:
+            t0 = time.monotonic()
         graph.wait_exit("plant_sim", timeout=limit, every=poll)
         # the run from sample 0 on: plant_sim may start before the probe above saw every node
         # (a short run was then reported as taking 0.00 s)

@@ -287,6 +287,8 @@ def soak(duration_s: float, seed: int = 0, progress: Callable[[str], None] = pri
 
     def sample(graph: L.Graph) -> None:  # run_graph calls it at every poll (50 ms)
         if "up" not in marks:
+            if not graph.run_started.is_set():  # polled from the processes' start on
+                return
             marks["up"] = True
             progress(f"soak: graph up; {duration_s:.0f} s of realtime walk-assist, seed "
                      f"{seed}, recording to {bag}")
