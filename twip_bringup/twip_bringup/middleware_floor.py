@@ -261,6 +261,22 @@ def serve(role: str, mode: str, samples: int, topology: str = "graph",
     t_settle = time.monotonic() + 1.0  # the reverse direction's matches complete too
     while time.monotonic() < t_settle:
         ex.spin_once(timeout_sec=0.1)
+    # then samples until one makes the whole round trip, not counted: a match this process
+    # cannot see (one node's reader of another's writer) may still be missing (the likeliest
+    # cause of a clean-clone CI run losing 10 of 120 lockstep samples)
+    unmatched = 0
+    t_end = time.monotonic() + 60.0
+    while not lat:
+        if time.monotonic() > t_end:
+            raise TimeoutError("middleware floor: no sample answered in 60 s")
+        if not sent:
+            send_next()
+            state["last"] += PERIOD_NS  # the counted run keeps its length
+        ex.spin_once(timeout_sec=LOCKSTEP_DEADLINE_S)
+        if sent and time.perf_counter() - min(sent.values()) > LOCKSTEP_DEADLINE_S:
+            sent.clear()
+            unmatched += 1
+    lat.clear()
     t0 = time.perf_counter()
     if mode == "lockstep":
         send_next()
@@ -284,7 +300,8 @@ def serve(role: str, mode: str, samples: int, topology: str = "graph",
         state["lost"] = len(sent)
     wall = time.perf_counter() - t0
     out(RESULT_MARK + json.dumps({
-        "mode": mode, "samples": len(lat), "unanswered": state["lost"], "wall_s": wall,
+        "mode": mode, "samples": len(lat), "unanswered": state["lost"],
+        "unmatched_before_start": unmatched, "wall_s": wall,
         "rtf": len(lat) * PERIOD_NS * 1e-9 / wall, "latency_ms": percentiles(lat)}))
 
 
