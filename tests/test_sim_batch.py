@@ -50,10 +50,10 @@ def test_the_sweeps_wall_time_leaves_out_loading_the_kernel(monkeypatch):
     from twip_sim import _kernel, sweep
     calls = []
 
-    def slow_load(parallel=False):
+    def slow_load(parallel=False, announce=None):
         calls.append(parallel)
         time.sleep(1.0)
-        return 1.0 + _kernel.load(parallel)
+        return 1.0 + _kernel.load(parallel, announce)
 
     monkeypatch.setattr(sweep, "load_kernel", slow_load)
     t0 = time.perf_counter()

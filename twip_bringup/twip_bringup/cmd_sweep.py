@@ -42,7 +42,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from twip_sim import _kernel, offline, sweep
+    from twip_sim import offline, sweep
     for opt, vals in (("--balance-points", args.balance_points), ("--seeds", args.seeds)):
         dup = sorted({v for v in vals if vals.count(v) > 1})
         if dup:  # a repeated run would count twice in balanced_runs / runs
@@ -55,14 +55,13 @@ def run(args) -> int:
           f"{len(args.seeds)} seed(s) through position_hold ({n} batch run(s); ~3-5 s each "
           "here)", file=sys.stderr)
     try:
-        offline.parse_sets(sets)  # a bad --set is refused before a compile is announced
-        plants = sweep.grid_size() if args.limit is None else min(args.limit, sweep.grid_size())
-        if _kernel.is_cached(sweep.uses_parallel_kernel(plants * n)) is False:
-            print("twip sweep: compiling the plant kernel first (a new venv or a changed "
-                  "_kernel.py: ~30 s here, once; numba caches it) ...", file=sys.stderr)
         out = sweep.run(args.params, tuple(args.balance_points), tuple(args.seeds),
                         limit=args.limit, noise=False if args.no_noise else None,
-                        hist_path=args.hist or None, sets=sets)
+                        hist_path=args.hist or None, sets=sets,
+                        announce_compile=lambda: print(
+                            "twip sweep: compiling the plant kernel first (a new venv or a "
+                            "changed _kernel.py: ~30 s here, once; numba caches it) ...",
+                            file=sys.stderr))
     except ValueError as e:
         print(f"twip sweep: {e}", file=sys.stderr)
         return 2

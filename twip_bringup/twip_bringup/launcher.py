@@ -153,9 +153,9 @@ def default_env() -> dict:
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
     # OpenBLAS starts a thread per core, and after the last BLAS call (the controller design
     # at a node's start-up: Riccati, Schur) its extra thread busy-waits, measured 0.11 s of
-    # CPU, before it sleeps. The nodes' matrices are 10 x 10 at most and no control step calls BLAS, so the
-    # threads never help; with ten nodes starting on two cores their spin takes CPU from the
-    # others (docs/running.md, "Suite time")
+    # CPU, before it sleeps. The nodes' matrices are 10 x 10 at most and no control step calls
+    # BLAS, so the threads never help; with ten nodes starting on two cores their spin takes
+    # CPU from the others (docs/running.md, "Suite time")
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     return env
 

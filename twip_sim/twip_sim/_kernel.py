@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Callable, Optional
 
 import numpy as np
 from numba import njit, prange
@@ -174,6 +175,12 @@ def advance_parallel(X, C, IN, LIM, h, n_sub, t_switch, snap_at, SNAP):
                      LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i])
 
 
+def uses_parallel(n_plants: int) -> bool:
+    """Whether a batch of ``n_plants`` runs on ``advance_parallel`` (PlantSimCore's default, and
+    what the sweep loads)."""
+    return n_plants >= PARALLEL_MIN
+
+
 def is_cached(parallel: bool = False):
     """Whether numba's on-disk cache holds a current compile of the kernel (its index exists and
     matches the source file's stamp): False means the next ``load`` compiles (~16-30 s). None
@@ -186,14 +193,17 @@ def is_cached(parallel: bool = False):
         return None
 
 
-def load(parallel: bool = False) -> float:
+def load(parallel: bool = False, announce: Optional[Callable[[], None]] = None) -> float:
     """Load a kernel now; the seconds it took. The first call in a new venv, or after this file
     changed, compiles it (here 16-18 s for ``advance``, 30-38 s for ``advance_parallel``; numba
     caches the result next to this file, keyed by its content), later processes load it in
-    well under a second. Callers that time
-    a run call this first, so that the figure is the run's, not the compiler's (`twip bench`,
-    `twip sweep`). One substep of two resting dummy plants with unit coefficients (the same
-    argument types as PlantSimCore's calls, so the same compiled version)."""
+    well under a second; ``announce()`` is called first when ``is_cached`` says it will compile.
+    Callers that time a run call this first, so that the figure is the run's, not the
+    compiler's (`twip bench`, `twip sweep`). One substep of two resting dummy plants with unit
+    coefficients (the same argument types as PlantSimCore's calls, so the same compiled
+    version)."""
+    if announce is not None and is_cached(parallel) is False:
+        announce()
     kern = advance_parallel if parallel else advance
     n = 2
     X = np.zeros((n, 10))
@@ -208,9 +218,9 @@ def load(parallel: bool = False) -> float:
 def main() -> None:
     """``python -m twip_sim._kernel`` (make setup): load plant_sim's kernel now, compiling it
     first when numba's cache lacks it, and say which."""
-    if is_cached(parallel=False) is False:
-        print("compiling the plant kernel for plant_sim (~16 s) ...", flush=True)
-    print(f"plant kernel loaded in {load(parallel=False):.1f} s")
+    took = load(parallel=False, announce=lambda: print(
+        "compiling the plant kernel for plant_sim (~16 s) ...", flush=True))
+    print(f"plant kernel loaded in {took:.1f} s")
 
 
 if __name__ == "__main__":

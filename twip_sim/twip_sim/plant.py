@@ -36,7 +36,7 @@ from twip_msgs_py.frames import pitch_yaw_to_quat
 
 from . import model as M
 from ._cfg import SimConfigError
-from ._kernel import PARALLEL_MIN, advance, advance_parallel, coefficients
+from ._kernel import advance, advance_parallel, coefficients, uses_parallel
 from ._kernel import load as load_kernel
 from .sensors import EncoderModel, FsrModel, ImuModel, NoiseStream
 
@@ -134,7 +134,7 @@ class PlantSimCore:
         if np.any(np.abs(self.psi0) >= self.floor):
             raise SimConfigError(f"initial pitch psi0_deg={psi0_deg}: at or beyond the floor "
                                  f"(plant_sim.floor_contact_deg={floor})")
-        self.parallel = (self.n >= PARALLEL_MIN) if parallel is None else parallel
+        self.parallel = uses_parallel(self.n) if parallel is None else parallel
         self.reset()
         self._warm_up()
 

@@ -19,8 +19,8 @@ import numpy as np
 
 from . import metrics as MX
 from . import offline
-from ._kernel import PARALLEL_MIN
 from ._kernel import load as load_kernel
+from ._kernel import uses_parallel
 
 FALL_DEG = 30.0
 
@@ -35,26 +35,15 @@ def grid(base, cfg=None):
     return base.replace(f_bw=F.ravel(), l=L.ravel(), M=Mm.ravel()), axes
 
 
-def grid_size(cfg=None) -> int:
-    """Plants in the grid (config/design.yaml ``design.sweep.sections`` + 1, cubed)."""
-    from twip_control.design.config import load_design_config
-    return (load_design_config(cfg)["sweep"]["sections"] + 1) ** 3
-
-
-def uses_parallel_kernel(runs: int) -> bool:
-    """Whether a sweep of ``runs`` runs takes the parallel kernel (one batch: PlantSimCore's
-    rule), so that callers load and announce the right one."""
-    return runs >= PARALLEL_MIN
-
-
 def run(params="paper", balance_points_deg=(0.0, 1.0), seeds=(0,), scenario="position_hold",
-        limit: int | None = None, noise=None, hist_path=None, sets=()) -> dict:
+        limit: int | None = None, noise=None, hist_path=None, sets=(),
+        announce_compile=None) -> dict:
     """The sweep summary: {plants, runs, balanced, settled, worst, wall_s, ...}.
 
     ``balanced`` / ``settled`` count plants that balanced / settled in all their runs (every
     balance point and seed); ``balanced_runs`` / ``settled_runs`` count runs. ``wall_s`` leaves
     out ``kernel_load_s``, loading the compiled plant kernel (the first time in a new venv,
-    compiling it: ~30 s here, once).
+    compiling it: ~30 s here, once); ``announce_compile()`` is called before a compile.
     """
     from .params import load_plant_params
     t0 = time.perf_counter()
@@ -71,7 +60,7 @@ def run(params="paper", balance_points_deg=(0.0, 1.0), seeds=(0,), scenario="pos
     # numbers: the offsets are compared on the same noise)
     run_seeds = [int(1_000_003 * c[1] + i) for c in combos for i in idx]
     design, control, sim = offline.parse_sets(sets)  # a bad --set is refused before a compile
-    load_s = load_kernel(parallel=uses_parallel_kernel(len(run_seeds)))
+    load_s = load_kernel(parallel=uses_parallel(len(run_seeds)), announce=announce_compile)
     rec = offline.run_batch(scenario, batch, run_seeds, bps, noise=noise, design_cfg=design,
                             control_overrides=control, sim_overrides=sim)
     t, psi, p = rec["t"], rec["psi"], rec["p"]
