@@ -264,6 +264,13 @@ def serve(role: str, mode: str, samples: int, topology: str = "graph",
     # then samples until one makes the whole round trip, not counted: a match this process
     # cannot see (one node's reader of another's writer) may still be missing (the likeliest
     # cause of a clean-clone CI run losing 10 of 120 lockstep samples)
+    def expired() -> bool:
+        """Drop the sample in flight once it is unanswered past the deadline; whether it was."""
+        if sent and time.perf_counter() - min(sent.values()) > LOCKSTEP_DEADLINE_S:
+            sent.clear()
+            return True
+        return False
+
     unmatched = 0
     t_end = time.monotonic() + 60.0
     while not lat:
@@ -273,17 +280,14 @@ def serve(role: str, mode: str, samples: int, topology: str = "graph",
             send_next()
             state["last"] += PERIOD_NS  # the counted run keeps its length
         ex.spin_once(timeout_sec=LOCKSTEP_DEADLINE_S)
-        if sent and time.perf_counter() - min(sent.values()) > LOCKSTEP_DEADLINE_S:
-            sent.clear()
-            unmatched += 1
+        unmatched += expired()
     lat.clear()
     t0 = time.perf_counter()
     if mode == "lockstep":
         send_next()
         while sent:
             ex.spin_once(timeout_sec=LOCKSTEP_DEADLINE_S)
-            if sent and time.perf_counter() - min(sent.values()) > LOCKSTEP_DEADLINE_S:
-                sent.clear()  # a lost best-effort sample: count it and go on, as plant_sim does
+            if expired():  # a lost best-effort sample: count it and go on, as plant_sim does
                 state["lost"] += 1
                 send_next()
     else:
