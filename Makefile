@@ -35,7 +35,7 @@ install: $(VENV)/.pkgs-installed
 
 $(VENV)/.pkgs-installed: $(VENV)/.deps-installed $(SOURCE_LIST)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall $(addprefix ./,$(PACKAGES))
-	@# numba compiles plant_sim's kernel in a new venv or after _kernel.py changed (~16 s) and
+	@# numba compiles plant_sim's kernel in a new venv or after _kernel.py changed (1-3 s) and
 	@# caches it (keyed by the source's content): do it here, not as a silent pause in the first
 	@# `make demo` (run from /, so that the installed copy is compiled)
 	@cd / && $(abspath $(PY)) -m twip_sim._kernel

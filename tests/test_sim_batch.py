@@ -42,7 +42,7 @@ def test_small_sweep_summary():
 
 
 def test_the_sweeps_wall_time_leaves_out_loading_the_kernel(monkeypatch):
-    """A fresh install's first sweep compiles the plant kernel (~30 s here): that is reported
+    """A fresh install's first sweep compiles the plant kernel (a few seconds here): that is reported
     as kernel_load_s, not inside wall_s (the < 30 s target is the sweep's). The compile cannot
     be repeated here at will, so a kernel load that takes 1 s stands in for it; the real load
     still runs (it returns the real kernel's load time plus the second)."""

@@ -385,7 +385,7 @@ def test_the_kernel_cache_check_tells_a_loaded_kernel_from_a_stale_one(monkeypat
 
 def test_the_kernel_load_compiles_the_version_the_plant_calls():
     """``_kernel.load`` warms the kernel up on dummy arrays: their types must be those of
-    PlantSimCore's own call, or the first step would compile a second version (~16 s) in the
+    PlantSimCore's own call, or the first step would compile a second version (1-3 s) in the
     middle of a run."""
     from twip_sim import _kernel, offline
     sc, st, _ = offline.build("position_hold")

@@ -84,7 +84,7 @@ def _design() -> dict:
 def _offline() -> dict:
     from twip_sim import bench
     _say("offline: loading the compiled plant kernels (the first time in a new venv numba "
-         "compiles them, 46-56 s here) ...")
+         "compiles them, 2-5 s here) ...")
     load_s = bench.kernel_load_seconds()
     _say(f"offline: kernels loaded in {load_s:.1f} s (not part of the figures below); one 15 s "
          "position_hold run, best of 5 ...")

@@ -7,7 +7,7 @@
 their runs), balanced_runs, settled_runs, worst: metrics (as `twip sim --json`),
 worst_position_run, wall_s, kernel_load_s, ...}. ``wall_s`` is the sweep's; loading the
 compiled plant kernel comes before it and is ``kernel_load_s`` (the first run in a new venv:
-numba compiling it, ~30 s here, once).
+numba compiling it, a few seconds here, once).
 """
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ def run(args) -> int:
                         hist_path=args.hist or None, sets=sets,
                         announce_compile=lambda: print(
                             "twip sweep: compiling the plant kernel first (a new venv or a "
-                            "changed _kernel.py: ~30 s here, once; numba caches it) ...",
+                            "changed _kernel.py: a few seconds, once; numba caches it) ...",
                             file=sys.stderr))
     except ValueError as e:
         print(f"twip sweep: {e}", file=sys.stderr)

@@ -422,7 +422,8 @@ class RunResult:
     # s from the first node's start to plant_sim starting sample 0 (None: it never did). Not
     # ordered with startup_s (the launcher's probe seeing every node): plant_sim starts once its
     # own discovery matched every endpoint, often before the probe sees the last node (3.31 s
-    # against 3.90 s measured), and much later when it must first compile its kernel (23.6 s)
+    # against 3.90 s measured), and later when it must first compile its kernel (23.6 s when
+    # that compile took 16-18 s; 1-3 s now)
     first_sample_s: Optional[float] = None
 
 

@@ -6,6 +6,14 @@ microseconds per call on one plant, the compiled twin well under one. The equati
 (``coefficients``); tests/test_sim_plant.py checks the twin against Model.deriv. The floor
 contact is not part of the equations of motion: ``_floor`` (the impact, after each substep)
 and ``_on_floor`` (the derivative while the floor holds the body) add it (docs/model.md).
+
+Only ``_deriv`` and the two small floor helpers are inlined into their callers (numba's
+``inline="always"``); the RK4 step, the floor impact and the per-plant period are compiled
+functions of their own, with the RK4 scratch rows allocated once per call of ``advance``, not
+per plant. Inlining all of them (until 2026-12-22) made numba compile for 16-18 s (``advance``)
+and 30-38 s (``advance_parallel``) against 1-4 s now, for no measured speed: one plant's run
+399-415x real time either way (``bench.offline_rtf``), the 1331-plant sweep 3.8-4.1 s against
+4.1-4.3 s (docs/simulation.md, "The compiled kernels' first load").
 """
 from __future__ import annotations
 
@@ -81,7 +89,7 @@ def _on_floor(x, c, out):
     out[1] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rk4(x, c, vl, vr, fp, ty, fe, he, lo, hi, h, k1, k2, k3, k4, tmp):
     _deriv(x, c, vl, vr, fp, ty, fe, he, k1)
     # lying on the floor (put there by _floor, so dpsi = 0) with the pitch pushed into it
@@ -108,7 +116,7 @@ def _rk4(x, c, vl, vr, fp, ty, fe, he, lo, hi, h, k1, k2, k3, k4, tmp):
         x[j] = x[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _floor(x, c, lo, hi):
     """Floor contact, arriving: the frame meets the floor at pitch state lo or hi.
 
@@ -128,10 +136,10 @@ def _floor(x, c, lo, hi):
         x[4] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _advance_one(x, c, u0l, u0r, u1l, u1r, fp, ty, fe, he, lo, hi, h, n_sub, t_switch, snap_at,
-                 snap):
-    k1, k2, k3, k4, tmp = np.empty(10), np.empty(10), np.empty(10), np.empty(10), np.empty(10)
+                 snap, w):
+    k1, k2, k3, k4, tmp = w[0], w[1], w[2], w[3], w[4]
     if snap_at == 0:
         for j in range(10):
             snap[j] = x[j]
@@ -160,19 +168,21 @@ def advance(X, C, IN, LIM, h, n_sub, t_switch, snap_at, SNAP):
     LIM[i] = (lo, hi): the pitch states at which the body lies on the floor (``_floor``).
     SNAP[i] receives the state after substep ``snap_at`` (0 = at the start; -1 = none).
     """
+    W = np.empty((X.shape[0], 5, 10))
     for i in range(X.shape[0]):
         u = IN[i]
         _advance_one(X[i], C[i], u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], LIM[i, 0],
-                     LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i])
+                     LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i], W[i])
 
 
 @njit(cache=True, parallel=True)
 def advance_parallel(X, C, IN, LIM, h, n_sub, t_switch, snap_at, SNAP):
     """``advance`` with the plants spread over the CPU cores (large batches: the sweep)."""
+    W = np.empty((X.shape[0], 5, 10))
     for i in prange(X.shape[0]):
         u = IN[i]
         _advance_one(X[i], C[i], u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], LIM[i, 0],
-                     LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i])
+                     LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i], W[i])
 
 
 def uses_parallel(n_plants: int) -> bool:
@@ -183,7 +193,7 @@ def uses_parallel(n_plants: int) -> bool:
 
 def is_cached(parallel: bool = False):
     """Whether numba's on-disk cache holds a current compile of the kernel (its index exists and
-    matches the source file's stamp): False means the next ``load`` compiles (~16-30 s). None
+    matches the source file's stamp): False means the next ``load`` compiles (1-4 s). None
     when it cannot tell (this reads numba's cache index through a private attribute; numba is
     pinned in requirements.txt)."""
     kern = advance_parallel if parallel else advance
@@ -195,7 +205,7 @@ def is_cached(parallel: bool = False):
 
 def load(parallel: bool = False, announce: Optional[Callable[[], None]] = None) -> float:
     """Load a kernel now; the seconds it took. The first call in a new venv, or after this file
-    changed, compiles it (here 16-18 s for ``advance``, 30-38 s for ``advance_parallel``; numba
+    changed, compiles it (here 1-3 s for ``advance``, 1-4 s for ``advance_parallel``; numba
     caches the result next to this file, keyed by its content), later processes load it in
     well under a second; ``announce()`` is called first when ``is_cached`` says it will compile.
     Callers that time a run call this first, so that the figure is the run's, not the
@@ -219,7 +229,7 @@ def main() -> None:
     """``python -m twip_sim._kernel`` (make setup): load plant_sim's kernel now, compiling it
     first when numba's cache lacks it, and say which."""
     took = load(parallel=False, announce=lambda: print(
-        "compiling the plant kernel for plant_sim (~16 s) ...", flush=True))
+        "compiling the plant kernel for plant_sim (a few seconds) ...", flush=True))
     print(f"plant kernel loaded in {took:.1f} s")
 
 

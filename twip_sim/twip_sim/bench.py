@@ -7,9 +7,9 @@
   its kernel loaded first.
 - ``kernel_load_seconds()``: what loading both compiled kernels took, reported on its own: on
   the first run in a new venv (or after `_kernel.py` changed) it is numba compiling them
-  (46-56 s here), once; before it was
-  split off, a fresh install's first `twip bench` put that compile into ``sweep_s`` (34 s,
-  "not met", for a 4 s sweep).
+  (2-5 s here; 46-56 s before the kernel's inlining was cut), once; before it was split off,
+  a fresh install's first `twip bench` put that compile into ``sweep_s`` (34 s, "not met",
+  for a 4 s sweep).
 """
 from __future__ import annotations
 

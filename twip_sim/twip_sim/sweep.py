@@ -43,7 +43,7 @@ def run(params="paper", balance_points_deg=(0.0, 1.0), seeds=(0,), scenario="pos
     ``balanced`` / ``settled`` count plants that balanced / settled in all their runs (every
     balance point and seed); ``balanced_runs`` / ``settled_runs`` count runs. ``wall_s`` leaves
     out ``kernel_load_s``, loading the compiled plant kernel (the first time in a new venv,
-    compiling it: ~30 s here, once); ``announce_compile()`` is called before a compile.
+    compiling it: a few seconds here, once); ``announce_compile()`` is called before a compile.
     """
     from .params import load_plant_params
     t0 = time.perf_counter()

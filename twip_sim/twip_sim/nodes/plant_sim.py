@@ -128,13 +128,14 @@ class PlantSim(ShellNode):
         self.bp = self.sc.balance_point_deg if p["scenario_balance_point"] else \
             scfg["balance_point_deg"]
         # the core checks its configuration, then loads the compiled kernel; numba compiles it
-        # first in a new venv or after _kernel.py changed (~16 s here), which was a silent pause
-        # between the other nodes' "ready" and this node's start: say so
+        # first in a new venv or after _kernel.py changed (1-3 s here; 16-18 s before its
+        # inlining was cut), a silent pause between the other nodes' "ready" and this node's
+        # start: say so
         from twip_sim._kernel import is_cached
         compiling = is_cached(parallel=False) is False
         if compiling:
             self.get_logger().info("compiling the plant kernel (a new venv or a changed "
-                                   "_kernel.py: ~16 s here; numba then caches it) ...")
+                                   "_kernel.py: a few seconds; numba then caches it) ...")
         t0 = time.monotonic()
         self.core = build_core(self.get_name(), PlantSimCore, pp,
                                build_core(self.get_name(), load_sim_config, overrides=scfg),
