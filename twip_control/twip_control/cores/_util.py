@@ -47,27 +47,34 @@ def choice(params: Mapping[str, Any], key: str, options, where: str):
     return v
 
 
+_ND = np.ndarray
+
+
 def is_batch(x) -> bool:
-    return isinstance(x, np.ndarray) and x.ndim > 0
+    return isinstance(x, _ND) and x.ndim > 0
+
+
+# sat and where test isinstance before calling is_batch: on one plant (floats, the offline run
+# and the nodes) that skips three function calls per use, ~0.2 us each time
 
 
 def sat(x, limit, lower=None):
     """Saturation to [lower, limit] (lower = -limit: symmetric |x| <= limit), scalar or batch."""
     lo = -limit if lower is None else lower
-    if is_batch(x) or is_batch(limit) or is_batch(lo):
+    if (isinstance(x, _ND) or isinstance(limit, _ND) or isinstance(lo, _ND)) and \
+            (is_batch(x) or is_batch(limit) or is_batch(lo)):
         return np.clip(x, lo, limit)
     return lo if x < lo else (limit if x > limit else x)
 
 
 def wrap_pi(a):
-    """Angle wrapped to [-pi, pi)."""
-    if is_batch(a):
-        return (a + math.pi) % (2.0 * math.pi) - math.pi
+    """Angle wrapped to [-pi, pi) (the same expression for a float and a batch)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def where(cond, a, b):
-    if is_batch(cond) or is_batch(a) or is_batch(b):
+    if (isinstance(cond, _ND) or isinstance(a, _ND) or isinstance(b, _ND)) and \
+            (is_batch(cond) or is_batch(a) or is_batch(b)):
         return np.where(cond, a, b)
     return a if cond else b
 

@@ -141,7 +141,8 @@ class IntentCore:
 
         Non-finite forces are refused (ParamError): with one grip NaN, Eq. (32)'s min() would
         decide on the order of its arguments (min(3, nan) is 3) and walk at a NaN speed."""
-        if is_batch(f_l) or is_batch(f_r):
+        batch = is_batch(f_l) or is_batch(f_r)  # F, T and the commands are batches too
+        if batch:
             finite = bool(np.all(np.isfinite(f_l)) and np.all(np.isfinite(f_r)))
         else:  # the one-plant fast path: plain floats
             finite = math.isfinite(f_l) and math.isfinite(f_r)
@@ -159,7 +160,7 @@ class IntentCore:
             self.last_goto = g
             return MotionCommand(0.0, 0.0, g.v, g.yaw_rate)
         v = sat(self.m_p * f, self.v_max, -self.v_back)
-        if is_batch(t) or is_batch(f_l) or is_batch(f_r):
+        if batch:
             grip = np.minimum(np.abs(f_l), np.abs(f_r)) >= self.min_grip
             r = np.where((np.abs(t) < self.t_db) | ~grip, 0.0, sat(self.m_phi * t, self.r_max))
         else:
