@@ -12,8 +12,8 @@ Only ``_deriv`` and the two small floor helpers are inlined into their callers (
 functions of their own, with the RK4 scratch rows allocated once per call of ``advance``, not
 per plant. Inlining all of them (until 2026-12-22) made numba compile for 16-18 s (``advance``)
 and 30-38 s (``advance_parallel``) against 1-4 s now, for no measured speed: one plant's run
-399-415x real time either way (``bench.offline_rtf``), the 1331-plant sweep 3.8-4.1 s against
-4.1-4.3 s (docs/simulation.md, "The compiled kernels' first load").
+387-414x real time now against 381-415x inlined (``bench.offline_rtf``), the 1331-plant sweep
+4.1-4.3 s now against 3.8-4.1 s inlined (docs/simulation.md, "Less inlining, a short compile").
 """
 from __future__ import annotations
 
