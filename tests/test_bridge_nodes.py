@@ -190,6 +190,7 @@ class Plant:
         self.pub_cmd = pub("device_motor_cmd")
         self.imu, self.enc, self.hand, self.cmds, self.diag = {}, {}, {}, {}, {}
         self.hw_estop = []  # /safety/hardware_estop levels, in arrival order
+        self.next_k = 0  # the first sample no test has published yet (stamps only go forward)
         self.subs = [
             sub("device_imu", lambda m: self.imu.__setitem__(*self._imu(m))),
             sub("device_encoders", lambda m: self.enc.__setitem__(
@@ -241,6 +242,7 @@ class Plant:
 
     def publish_sample(self, k):
         cv = self.cv
+        self.next_k = max(self.next_k, k + 1)
         stamp = k * T_NS
         pitch, yaw, rates, counts, adc = self.reading(k)
         self.pub_clock.publish(cv.clock_to_msg(stamp))
@@ -365,6 +367,8 @@ def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
     """... on /diagnostics and on /safety/hardware_estop, for the supervisor (latched: the
     first frame's level, then each change)."""
     g = graph
+    if not g.hw_estop:  # run alone (-k): no MCU frame yet, and the level comes with the first
+        _run_samples(g, [44])  # (in the module's order sample 44 is the garbage test's last)
     g.wait(lambda: g.hw_estop[-1:] == [False], "the released input on /safety/hardware_estop")
     seen = len(g.hw_estop)
     g.call("/device_emulator/fault/mcu_estop_on")
@@ -415,7 +419,7 @@ def test_unplug_and_replug_reconnect_without_restarting(graph):
 
 def test_watchdog_sends_zero_volts_without_fresh_commands(graph):
     g = graph
-    k0 = g.next_k
+    k0 = max(g.next_k, 8)  # the stale command below is stamped k0 - 8 (>= 0)
     _run_samples(g, [k0])  # a command for k0
     v0 = g.cmds[k0 * T_NS][-1]
     assert v0 != (0.0, 0.0)
