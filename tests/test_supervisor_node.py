@@ -36,6 +36,15 @@ def _arm_and_engage(op):
     assert op.states[(op.k - 1) * T_NS]["motors_enabled"] is True
 
 
+def _motors_on(op):
+    """Balancing with the motors on, whatever ran before (the module's tests share one
+    supervisor; ``pytest -k`` may run one alone): armed and engaged from idle if need be."""
+    s = op.run(1)[0]
+    if not s["motors_enabled"]:
+        assert s["state"] == "idle", s  # a stop the test before left latched would be a bug here
+        _arm_and_engage(op)
+
+
 def test_arm_walk_hands_off_controlled_stop(op):
     s = op.run(9)
     assert all(x["state"] == "idle" and x["motors_enabled"] is False for x in s)
@@ -76,6 +85,7 @@ def test_arm_walk_hands_off_controlled_stop(op):
 
 
 def test_estop_topic_and_service_controlled_stop_reset_refused_while_asserted(op):
+    _motors_on(op)
     op.estop(True)
     s = op.run(3)
     assert s[-1]["state"] == "protective_stop" and s[-1]["stop_category"] == 2, s[-1]
@@ -108,7 +118,7 @@ def test_estop_topic_and_service_controlled_stop_reset_refused_while_asserted(op
 
 def test_hardware_estop_stops_with_the_motors_off_until_released_reset_and_rearmed(op):
     """/safety/hardware_estop (mcu_bridge: the MCU's e-stop input has cut the H-bridges)."""
-    assert op.run(1)[0]["motors_enabled"] is True
+    _motors_on(op)
     op.hardware_estop(True)
     s = op.run(3)[-1]
     assert s["state"] == "protective_stop" and s["stop_category"] == 0, s
@@ -144,7 +154,7 @@ def _until_decided(op, cond, what, samples=40):
 
 
 def test_stale_imu_turns_the_motors_off(op):
-    assert op.run(1)[0]["motors_enabled"] is True
+    _motors_on(op)
     k0 = op.k
     op.run(6, imu=False)  # the IMU stops; everything else keeps coming
     s = [op.states[(k0 + i) * T_NS] for i in range(5)]  # each decided one period late
@@ -155,6 +165,17 @@ def test_stale_imu_turns_the_motors_off(op):
     assert "stale IMU" in s[3]["reason"]
     op.call("reset")
     assert op.run(2)[-1]["state"] == "idle"  # IMU back, motors off until armed again
+    # the samples without an IMU: the first decided late, those after it at once without
+    # waiting for the IMU that stopped (StampJoin.skip_absent)
+    def counted():  # /diagnostics go out on sim time: samples keep it coming
+        d = op.diag.get("safety_supervisor", {})
+        late, without = int(d.get("steps.late", 0)), int(d.get("steps.without_absent", 0))
+        return late >= 1 and late + without >= 5
+    for _ in range(40):
+        if counted():
+            break
+        op.run(1)
+    assert counted(), op.diag.get("safety_supervisor")
 
 
 def test_fall_turns_motors_off_latched_until_reset_with_rearm_hysteresis(op):
@@ -175,11 +196,6 @@ def test_fall_turns_motors_off_latched_until_reset_with_rearm_hysteresis(op):
     op.pitch_deg = 2.0
     states = [x["state"] for x in op.run(5)]
     assert states == ["armed"] * 4 + ["balancing"], states
-    # the samples without an IMU (this module's earlier tests): the first decided late, those
-    # after it at once without waiting for the IMU that stopped (StampJoin.skip_absent)
-    d = op.diag["safety_supervisor"]
-    assert int(d["steps.late"]) >= 1 and int(d["steps.late"]) + int(d["steps.without_absent"]) \
-        >= 5, d
 
 
 def test_a_message_stamped_ahead_is_refused_and_skips_no_sample(op):
