@@ -324,10 +324,15 @@ def _run_samples(g, ks, command=True, imu=True, mcu=True, check=True):
             for _ in range(3):
                 g.spin(0.01)
         if command and mcu:
-            v = (round(0.001 * k - 0.2, 3), round(-0.37 + 0.002 * k, 3))
+            v = _command_of(k)
             g.command(k, *v)
             g.wait(lambda: _has(g.cmds.get(s, ()), v), f"motor command {v} of sample {k} "
                    "on /emu/device/motor_cmd")
+
+
+def _command_of(k):
+    """The motor command _run_samples sends for sample k (V, on the MCU's 1 mV grid)."""
+    return round(0.001 * k - 0.2, 3), round(-0.37 + 0.002 * k, 3)
 
 
 def _has(cmds, v):
@@ -342,11 +347,13 @@ def _diag(g, node, key, pred, what):
 
 def test_readings_and_commands_round_trip_exactly(graph):
     g = graph
-    _run_samples(g, range(0, 30))
-    assert set(range(0, 30 * T_NS, T_NS)) <= set(g.imu) & set(g.enc) & set(g.hand)
+    k0 = g.next_k  # 0 in the module's order
+    _run_samples(g, range(k0, k0 + 30))
+    assert set(range(k0 * T_NS, (k0 + 30) * T_NS, T_NS)) <= set(g.imu) & set(g.enc) & set(g.hand)
     # values at the MCU's 1 mV resolution, exact
-    assert g.cmds[29 * T_NS][-1] == pytest.approx((-0.171, -0.312), abs=1e-12)
-    _diag(g, "imu_bridge", "serial.configures", lambda v: v == 1, "== 1")
+    assert g.cmds[(k0 + 29) * T_NS][-1] == pytest.approx(_command_of(k0 + 29), abs=1e-12)
+    if k0 == 0:  # configured once (a replug later configures it again)
+        _diag(g, "imu_bridge", "serial.configures", lambda v: v == 1, "== 1")
     _diag(g, "mcu_bridge", "watchdog.accepted", lambda v: v >= 25, ">= 25")
 
 
@@ -355,9 +362,10 @@ def test_garbage_and_corrupted_frames_are_counted_and_the_stream_goes_on(graph):
     g.call("/device_emulator/fault/mcu_garbage")
     g.call("/device_emulator/fault/mcu_corrupt")  # the next 3 frames fail their CRC
     g.call("/device_emulator/fault/imu_garbage")
-    _run_samples(g, range(30, 33), mcu=False)  # corrupted MCU frames: never published
-    assert not {30 * T_NS, 31 * T_NS, 32 * T_NS} & set(g.enc), "a corrupted frame was used"
-    _run_samples(g, range(33, 45))
+    k0 = g.next_k  # 30 in the module's order
+    _run_samples(g, range(k0, k0 + 3), mcu=False)  # corrupted MCU frames: never published
+    assert not {k * T_NS for k in range(k0, k0 + 3)} & set(g.enc), "a corrupted frame was used"
+    _run_samples(g, range(k0 + 3, k0 + 15))
     _diag(g, "mcu_bridge", "serial.crc_errors", lambda v: v >= 3, ">= 3")
     _diag(g, "mcu_bridge", "serial.garbage_bytes", lambda v: v >= 48, ">= 48")
     _diag(g, "imu_bridge", "serial.garbage_bytes", lambda v: v > 0, "> 0")
@@ -368,15 +376,16 @@ def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
     first frame's level, then each change)."""
     g = graph
     if not g.hw_estop:  # run alone (-k): no MCU frame yet, and the level comes with the first
-        _run_samples(g, [44])  # (in the module's order sample 44 is the garbage test's last)
+        _run_samples(g, [g.next_k])
+    k0 = g.next_k  # 45 in the module's order
     g.wait(lambda: g.hw_estop[-1:] == [False], "the released input on /safety/hardware_estop")
     seen = len(g.hw_estop)
     g.call("/device_emulator/fault/mcu_estop_on")
     # three samples: mcu_bridge's /diagnostics go out every other sample (0.05 s here), on
-    # either parity, so a report after the first e-stopped frame is read needs samples 45-47
-    # (with 45 and 46 only, a report due at 47 left the test waiting for sim time that never
-    # came: seen once in a full run, the last report showing frame 44)
-    for k in (45, 46, 47):
+    # either parity, so a report after the first e-stopped frame is read needs samples k0..k0+2
+    # (with two only, a report due at the third left the test waiting for sim time that never
+    # came: seen once in a full run, the last report showing the frame before k0)
+    for k in (k0, k0 + 1, k0 + 2):
         g.publish_sample(k)
         g.wait(lambda: k * T_NS in g.enc and k * T_NS in g.imu, f"the readings of sample {k}")
         g.command(k, 0.5, -0.5)
@@ -385,7 +394,7 @@ def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
     _diag(g, "mcu_bridge", "mcu.estop", lambda v: v == 1, "== 1 (status bit 2)")
     g.wait(lambda: g.hw_estop[seen:] == [True], "the asserted input on /safety/hardware_estop")
     g.call("/device_emulator/fault/mcu_estop_off")
-    _run_samples(g, range(48, 51))
+    _run_samples(g, range(k0 + 3, k0 + 6))
     _diag(g, "mcu_bridge", "mcu.estop", lambda v: v == 0, "== 0")
     g.wait(lambda: g.hw_estop[seen:] == [True, False], "the release on /safety/hardware_estop")
 
@@ -394,11 +403,12 @@ def test_unplug_and_replug_reconnect_without_restarting(graph):
     g = graph
     g.call("/device_emulator/fault/mcu_unplug")
     g.call("/device_emulator/fault/imu_unplug")
-    _run_samples(g, range(51, 55), command=False, imu=False, mcu=False)
+    k0 = g.next_k  # 51 in the module's order
+    _run_samples(g, range(k0, k0 + 4), command=False, imu=False, mcu=False)
     _diag(g, "mcu_bridge", "port_open", lambda v: v == 0, "== 0 (unplugged)")
     g.call("/device_emulator/fault/mcu_plug")
     g.call("/device_emulator/fault/imu_plug")
-    k = 55
+    k = k0 + 4
     t0 = time.monotonic()
     while not (k - 1) * T_NS in g.enc or not (k - 1) * T_NS in g.imu:  # until both are back
         assert time.monotonic() - t0 < 15, f"no reconnect: {g.diag}"
