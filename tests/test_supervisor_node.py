@@ -46,6 +46,16 @@ def _motors_on(op):
 
 
 def test_arm_walk_hands_off_controlled_stop(op):
+    if op.run(1)[0]["state"] != "idle":  # a test before left it engaged: the walk starts idle
+        # a balancing supervisor refuses a disarm (it would drop the robot): a fall, a reset
+        op.pitch_deg = 26.0
+        assert op.run(1)[0]["state"] == "fallen"
+        op.pitch_deg = 0.0
+        op.call("reset")
+        _until_decided(op, lambda x: x["state"] == "idle", "idle after the fall's reset")
+    op.speed = 0.3
+    op.run(2)  # moving: whatever ran before, not at standstill
+    op.speed = 0.0
     s = op.run(9)
     assert all(x["state"] == "idle" and x["motors_enabled"] is False for x in s)
     # /odom speed below standstill_speed for standstill_samples (8): standstill. /odom is not
@@ -179,7 +189,7 @@ def test_stale_imu_turns_the_motors_off(op):
 
 
 def test_fall_turns_motors_off_latched_until_reset_with_rearm_hysteresis(op):
-    _arm_and_engage(op)
+    _motors_on(op)
     op.pitch_deg = 26.0
     s = op.run(1)[0]
     assert s["state"] == "fallen" and s["motors_enabled"] is False, s
