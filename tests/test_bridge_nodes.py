@@ -191,6 +191,7 @@ class Plant:
         self.imu, self.enc, self.hand, self.cmds, self.diag = {}, {}, {}, {}, {}
         self.hw_estop = []  # /safety/hardware_estop levels, in arrival order
         self.next_k = 0  # the first sample no test has published yet (stamps only go forward)
+        self.replugged = False  # the unplug test ran (it configures the IMU a second time)
         self.subs = [
             sub("device_imu", lambda m: self.imu.__setitem__(*self._imu(m))),
             sub("device_encoders", lambda m: self.enc.__setitem__(
@@ -352,7 +353,7 @@ def test_readings_and_commands_round_trip_exactly(graph):
     assert set(range(k0 * T_NS, (k0 + 30) * T_NS, T_NS)) <= set(g.imu) & set(g.enc) & set(g.hand)
     # values at the MCU's 1 mV resolution, exact
     assert g.cmds[(k0 + 29) * T_NS][-1] == pytest.approx(_command_of(k0 + 29), abs=1e-12)
-    if k0 == 0:  # configured once (a replug later configures it again)
+    if not g.replugged:  # configured once (the unplug test's replug configures it again)
         _diag(g, "imu_bridge", "serial.configures", lambda v: v == 1, "== 1")
     _diag(g, "mcu_bridge", "watchdog.accepted", lambda v: v >= 25, ">= 25")
 
@@ -401,6 +402,7 @@ def test_hardware_estop_input_zeroes_the_outputs_and_is_reported(graph):
 
 def test_unplug_and_replug_reconnect_without_restarting(graph):
     g = graph
+    g.replugged = True
     g.call("/device_emulator/fault/mcu_unplug")
     g.call("/device_emulator/fault/imu_unplug")
     k0 = g.next_k  # 51 in the module's order
@@ -424,7 +426,6 @@ def test_unplug_and_replug_reconnect_without_restarting(graph):
     _diag(g, "mcu_bridge", "serial.reconnects", lambda v: v >= 1, ">= 1")
     _diag(g, "imu_bridge", "serial.reconnects", lambda v: v >= 1, ">= 1")
     _diag(g, "imu_bridge", "serial.configures", lambda v: v >= 2, ">= 2 (reconfigured)")
-    g.next_k = k + 10
 
 
 def test_watchdog_sends_zero_volts_without_fresh_commands(graph):
@@ -448,7 +449,6 @@ def test_watchdog_sends_zero_volts_without_fresh_commands(graph):
     assert (1.0, 1.0) not in [c for cs in g.cmds.values() for c in cs]
     _diag(g, "mcu_bridge", "device_motor_cmd.rejected", lambda v: v >= 1, ">= 1 (stale)")
     _diag(g, "mcu_bridge", "watchdog.trips", lambda v: v >= 1, ">= 1")
-    g.next_k = k0 + 8
 
 
 def test_encoder_counts_beyond_the_frames_int32_are_refused_and_the_emulator_goes_on(graph):

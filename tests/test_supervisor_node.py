@@ -53,8 +53,10 @@ def test_arm_walk_hands_off_controlled_stop(op):
         op.pitch_deg = 0.0
         op.call("reset")
         _until_decided(op, lambda x: x["state"] == "idle", "idle after the fall's reset")
+    # moving first, whatever ran before (in the module's order the supervisor has just started:
+    # this checks that motion resets the standstill count rather than the count from boot)
     op.speed = 0.3
-    op.run(2)  # moving: whatever ran before, not at standstill
+    op.run(2)
     op.speed = 0.0
     s = op.run(9)
     assert all(x["state"] == "idle" and x["motors_enabled"] is False for x in s)
@@ -163,8 +165,21 @@ def _until_decided(op, cond, what, samples=40):
     raise AssertionError(f"no sample with {what} in {samples} samples")
 
 
+def _fresh_step_counts(op):
+    """(steps.late, steps.without_absent) from a /diagnostics report that came after this call
+    (the reports go out on sim time: samples keep them coming)."""
+    op.diag.pop("safety_supervisor", None)
+    for _ in range(40):
+        d = op.diag.get("safety_supervisor")
+        if d is not None:
+            return int(d.get("steps.late", 0)), int(d.get("steps.without_absent", 0))
+        op.run(1)
+    raise AssertionError("no /diagnostics report of safety_supervisor in 40 samples")
+
+
 def test_stale_imu_turns_the_motors_off(op):
     _motors_on(op)
+    late0, without0 = _fresh_step_counts(op)
     k0 = op.k
     op.run(6, imu=False)  # the IMU stops; everything else keeps coming
     s = [op.states[(k0 + i) * T_NS] for i in range(5)]  # each decided one period late
@@ -175,17 +190,11 @@ def test_stale_imu_turns_the_motors_off(op):
     assert "stale IMU" in s[3]["reason"]
     op.call("reset")
     assert op.run(2)[-1]["state"] == "idle"  # IMU back, motors off until armed again
-    # the samples without an IMU: the first decided late, those after it at once without
-    # waiting for the IMU that stopped (StampJoin.skip_absent)
-    def counted():  # /diagnostics go out on sim time: samples keep it coming
-        d = op.diag.get("safety_supervisor", {})
-        late, without = int(d.get("steps.late", 0)), int(d.get("steps.without_absent", 0))
-        return late >= 1 and late + without >= 5
-    for _ in range(40):
-        if counted():
-            break
-        op.run(1)
-    assert counted(), op.diag.get("safety_supervisor")
+    # this test's samples without an IMU: the first decided late, those after it at once
+    # without waiting for the IMU that stopped (StampJoin.skip_absent)
+    late, without = _fresh_step_counts(op)
+    assert late - late0 >= 1 and (late - late0) + (without - without0) >= 5, \
+        (late0, without0, late, without)
 
 
 def test_fall_turns_motors_off_latched_until_reset_with_rearm_hysteresis(op):

@@ -10,10 +10,11 @@ and ``_on_floor`` (the derivative while the floor holds the body) add it (docs/m
 Only ``_deriv`` and the two small floor helpers are inlined into their callers (numba's
 ``inline="always"``); the RK4 step, the floor impact and the per-plant period are compiled
 functions of their own, with the RK4 scratch rows allocated once per call of ``advance``, not
-per plant. Inlining all of them (until 2026-12-22) made numba compile for 16-18 s (``advance``)
-and 30-38 s (``advance_parallel``) against 1-4 s now, for no measured speed: one plant's run
-387-414x real time now against 381-415x inlined (``bench.offline_rtf``), the 1331-plant sweep
-4.1-4.3 s now against 3.8-4.1 s inlined (docs/simulation.md, "Less inlining, a short compile").
+per plant. Inlining all of them (until 2026-12-22) made numba compile for 17-19 s (``advance``)
+and 30-38 s (``advance_parallel``) against 1-4 s now, for no one-plant speed and a sweep ~7 %
+faster: at the commit that cut it, one plant's run 387-414x real time against 381-415x
+inlined (``bench.offline_rtf``), the 1331-plant sweep 4.1-4.3 s against 3.8-4.1 s inlined
+(docs/simulation.md, "Less inlining, a short compile").
 """
 from __future__ import annotations
 
