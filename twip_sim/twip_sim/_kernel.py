@@ -186,6 +186,12 @@ def advance_parallel(X, C, IN, LIM, h, n_sub, t_switch, snap_at, SNAP):
                      LIM[i, 1], h, n_sub, t_switch, snap_at, SNAP[i], W[i])
 
 
+def kernel(parallel: bool):
+    """``advance_parallel`` or ``advance`` (the one choice PlantSimCore, ``load`` and
+    ``is_cached`` make)."""
+    return advance_parallel if parallel else advance
+
+
 def uses_parallel(n_plants: int) -> bool:
     """Whether a batch of ``n_plants`` runs on ``advance_parallel`` (PlantSimCore's default, and
     what the sweep loads)."""
@@ -197,9 +203,8 @@ def is_cached(parallel: bool = False):
     matches the source file's stamp): False means the next ``load`` compiles (1-4 s). None
     when it cannot tell (this reads numba's cache index through a private attribute; numba is
     pinned in requirements.txt)."""
-    kern = advance_parallel if parallel else advance
     try:
-        return bool(kern._cache._cache_file._load_index())
+        return bool(kernel(parallel)._cache._cache_file._load_index())
     except Exception:
         return None
 
@@ -215,7 +220,7 @@ def load(parallel: bool = False, announce: Optional[Callable[[], None]] = None) 
     version)."""
     if announce is not None and is_cached(parallel) is False:
         announce()
-    kern = advance_parallel if parallel else advance
+    kern = kernel(parallel)
     n = 2
     X = np.zeros((n, 10))
     C = np.ones((n, len(COEFFS)))  # m12 = Ml - m12c = 0: the mass matrix's determinant is 1

@@ -36,7 +36,7 @@ from twip_msgs_py.frames import pitch_yaw_to_quat
 
 from . import model as M
 from ._cfg import SimConfigError
-from ._kernel import advance, advance_parallel, coefficients, uses_parallel
+from ._kernel import coefficients, kernel, uses_parallel
 from ._kernel import load as load_kernel
 from .sensors import EncoderModel, FsrModel, ImuModel, NoiseStream
 
@@ -135,6 +135,7 @@ class PlantSimCore:
             raise SimConfigError(f"initial pitch psi0_deg={psi0_deg}: at or beyond the floor "
                                  f"(plant_sim.floor_contact_deg={floor})")
         self.parallel = uses_parallel(self.n) if parallel is None else parallel
+        self._advance = kernel(self.parallel)
         self.reset()
         self._warm_up()
 
@@ -298,8 +299,7 @@ class PlantSimCore:
             snap = self.snap  # overwritten in place by the kernel
         else:
             snap = self._nosnap
-        kern = advance_parallel if self.parallel else advance
-        kern(self.X, self.C, IN, self.lim, self.h, self.n_sub, delay, snap_at, snap)
+        self._advance(self.X, self.C, IN, self.lim, self.h, self.n_sub, delay, snap_at, snap)
         self._x1 = None
         self.k += 1
         if self.batch is None:
