@@ -13,7 +13,8 @@ export OPENBLAS_NUM_THREADS ?= 1
 setup: $(VENV)/.deps-installed install
 
 $(VENV)/.deps-installed: requirements.txt
-	@test -x $(PY) || python3 -m venv $(VENV)
+	@# the distribution's optimized python3 when it matches the one on PATH (tools/make_venv.sh)
+	@test -x $(PY) || tools/make_venv.sh $(VENV)
 	$(PY) -m pip install --quiet -r requirements.txt
 	@touch $@
 

@@ -17,6 +17,7 @@ Per sample k:
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from typing import Any
@@ -299,7 +300,8 @@ def run(scenario, params="paper", seed=0, balance_point_deg=None, noise=None,
                      tr.dpsi, tr.v, tr.s, tr.phi, tr.x, tr.y, f_l, f_r, hl, hr, intent.force,
                      intent.torque, cmd.v_ff, cmd.yaw_rate_ff, co.w))
     wall = time.perf_counter() - t_wall
-    arr = np.array(rows, dtype=float)
+    arr = np.fromiter(itertools.chain.from_iterable(rows), float, len(rows) * len(RECORD))
+    arr = arr.reshape(len(rows), len(RECORD))
     rec = {key: arr[:, i].copy() for i, key in enumerate(RECORD)}
     pname = params if isinstance(params, str) else "custom"
     return Result(sc.name, pname, seed, float(bp), dt, rec, wall, dict(sc.windows))

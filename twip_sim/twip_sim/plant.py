@@ -67,6 +67,10 @@ class Truth(NamedTuple):
     i_r: Any
 
 
+# NamedTuple(...) runs a Python-level __new__; tuple.__new__(cls, values) builds the same object
+# without it (~0.1 us less per reading on one plant, each sample)
+_new = tuple.__new__
+
 MIN_INTEGRATION_RATE_HZ = 1000.0  # issue 4: the nonlinear plant at 1 kHz or finer
 
 
@@ -151,7 +155,8 @@ class PlantSimCore:
         self.noise = NoiseStream(self.seed)
         self.snap = self.X.copy()
         self._nosnap = self.X.copy()
-        self.snap_prev_v = self.snap[:, M.V].copy()
+        # one plant: a float (the offline run's and the node's fast path), else (N,)
+        self.snap_prev_v = self.snap.item(M.V) if self.batch is None else self.snap[:, M.V].copy()
         # the IMU's ticks (100 Hz) fall 20 and 30 ms apart at 40 Hz sampling: its forward
         # acceleration is the speed change over the time between the two snapshots, not dt
         self.snap_t = 0.0  # s, the time of the held snapshot (the initial state at 0)
@@ -160,6 +165,8 @@ class PlantSimCore:
         # above the IMU's output rate samples the same output again, not new noise on it
         self._imu_held = None
         self._in = np.zeros((self.n, 8))
+        self._in0 = self._in[0]  # one plant: its row (inputs and command)
+        self._cmd1 = (0.0, 0.0)  # one plant: the command applied last (V_l, V_r), clamped
         self._x1 = None  # the one-plant state as a list, cached for the current sample
         self.k = 0
         z = np.zeros(self.n)
@@ -191,7 +198,7 @@ class PlantSimCore:
                 raise SimConfigError(f"plant inputs ({hand_l!r}, {hand_r!r}, {push_n!r}, "
                                      f"{push_height_m!r}) are not all finite")
             self._hands1 = (hl, hr)
-            IN = self._in[0]
+            IN = self._in0
             k = self.push_fraction
             IN[4], IN[5], IN[6], IN[7] = k * (hl + hr), k * (hr - hl) * self._d1, pf, ph
             return
@@ -235,7 +242,7 @@ class PlantSimCore:
         x = self._x1 if self._x1 is not None else self.X[0].tolist()
         self._x1 = x
         if self._imu_held is None:  # a new IMU output since the last sample
-            acc = (v_ - float(self.snap_prev_v[0])) / self.snap_interval
+            acc = (v_ - self.snap_prev_v) / self.snap_interval
             self._imu_held = self.imu.read1(psi_ + self._delta1, phi_, dpsi_, dphi_, acc, n,
                                             self._bias1, self._g1, v_)
         psi_q, phi_q, gyro, accel = self._imu_held
@@ -245,16 +252,16 @@ class PlantSimCore:
         enc_r = (s + hw * phi) / r - psi
         cl, cr = self.enc.read1(enc_l, enc_r, self._off1)
         fl, fr = self.fsr.read1(self._hands1[0], self._hands1[1], n[5:9])
-        return DeviceReadings(int(k) * self.period_ns, pitch_yaw_to_quat(psi_q, phi_q), gyro,
-                              accel, (cl, cr), (fl, fr))
+        return _new(DeviceReadings, (int(k) * self.period_ns, pitch_yaw_to_quat(psi_q, phi_q),
+                                     gyro, accel, (cl, cr), (fl, fr)))
 
     def truth(self) -> Truth:
         x = self.X
         if self.batch is None:
             v = self._x1 if self._x1 is not None else x[0].tolist()
             self._x1 = v
-            return Truth(self.k * self.dt, v[M.PSI] + self._delta1, v[M.DPSI], v[M.PHI],
-                         v[M.DPHI], v[M.S], v[M.V], v[M.X], v[M.Y], v[M.I_L], v[M.I_R])
+            return _new(Truth, (self.k * self.dt, v[M.PSI] + self._delta1, v[M.DPSI], v[M.PHI],
+                                v[M.DPHI], v[M.S], v[M.V], v[M.X], v[M.Y], v[M.I_L], v[M.I_R]))
         return Truth(self.k * self.dt, *(self._out(a) for a in (
             x[:, M.PSI] + self.delta, x[:, M.DPSI], x[:, M.PHI], x[:, M.DPHI], x[:, M.S],
             x[:, M.V], x[:, M.X], x[:, M.Y], x[:, M.I_L], x[:, M.I_R])))
@@ -274,13 +281,17 @@ class PlantSimCore:
                                      "(0 .. one control period)")
         IN = self._in
         vm = self.v_max
-        if self.batch is None:
+        one = self.batch is None
+        if one:
             vl, vr = float(v_left), float(v_right)
             if not (math.isfinite(vl) and math.isfinite(vr)):
                 raise SimConfigError(f"motor command ({v_left!r}, {v_right!r}) is not finite")
-            IN[0, 0], IN[0, 1] = IN[0, 2], IN[0, 3]
-            IN[0, 2] = -vm if vl < -vm else (vm if vl > vm else vl)
-            IN[0, 3] = -vm if vr < -vm else (vm if vr > vm else vr)
+            # row 0 of IN as a 1-d view and the held command as floats: no 2-d item reads
+            IN0 = self._in0
+            IN0[0], IN0[1] = self._cmd1
+            vl = -vm if vl < -vm else (vm if vl > vm else vl)
+            vr = -vm if vr < -vm else (vm if vr > vm else vr)
+            IN0[2], IN0[3] = self._cmd1 = (vl, vr)
         else:
             vl, vr = self._vec(v_left), self._vec(v_right)
             if not (np.all(np.isfinite(vl)) and np.all(np.isfinite(vr))):
@@ -292,7 +303,7 @@ class PlantSimCore:
         tick = ((t0 + self.period_ns) // self.imu_period_ns) * self.imu_period_ns
         snap_at = round((tick - t0) / (self.h * NS)) if tick > t0 else -1
         if snap_at >= 0:
-            self.snap_prev_v = self.snap[:, M.V].copy()
+            self.snap_prev_v = self.snap.item(M.V) if one else self.snap[:, M.V].copy()
             t_snap = self.k * self.dt + snap_at * self.h
             self.snap_interval, self.snap_t = t_snap - self.snap_t, t_snap
             self._imu_held = None
@@ -302,8 +313,8 @@ class PlantSimCore:
         self._advance(self.X, self.C, IN, self.lim, self.h, self.n_sub, delay, snap_at, snap)
         self._x1 = None
         self.k += 1
-        if self.batch is None:
-            if not math.isfinite(self.X[0, M.PSI]):
+        if one:
+            if not math.isfinite(self.X.item(M.PSI)):
                 raise FloatingPointError(f"plant state became non-finite at sample {self.k}")
         # a batch keeps running: a plant that diverged is reported by the caller (sweep)
 

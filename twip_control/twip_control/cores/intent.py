@@ -52,9 +52,12 @@ class MotionCommand(NamedTuple):
     yaw_rate_ff: float = 0.0  # yaw-rate command, rad/s (counter-clockwise positive)
 
 
-def handrail_force_torque(f_l: float, f_r: float, threshold: float, d: float):
-    """(F, T) of Eq. (32)-(33) (scalars or arrays)."""
-    if is_batch(f_l) or is_batch(f_r):
+def handrail_force_torque(f_l: float, f_r: float, threshold: float, d: float, batch=None):
+    """(F, T) of Eq. (32)-(33) (scalars or arrays; ``batch``: whether they are arrays, when the
+    caller knows)."""
+    if batch is None:
+        batch = is_batch(f_l) or is_batch(f_r)
+    if batch:
         f = np.where(np.minimum(np.abs(f_l), np.abs(f_r)) >= threshold, f_l + f_r, 0.0)
         return f, f_r * d - f_l * d
     f = f_l + f_r if min(abs(f_l), abs(f_r)) >= threshold else 0.0
@@ -149,7 +152,7 @@ class IntentCore:
         if not finite:
             raise ParamError(f"handrail_intent: grip forces F_l={f_l!r}, F_r={f_r!r} are not "
                              "all finite")
-        f, t = handrail_force_torque(f_l, f_r, self.threshold, self.d)
+        f, t = handrail_force_torque(f_l, f_r, self.threshold, self.d, batch)
         self.force, self.torque = f, t
         if self.mode == "goto":
             if self.goal is None:
@@ -166,14 +169,16 @@ class IntentCore:
         else:
             grip = min(abs(f_l), abs(f_r)) >= self.min_grip
             r = 0.0 if abs(t) < self.t_db or not grip else sat(self.m_phi * t, self.r_max)
-        self.v = _slew(self.v, v, self.dv_up, self.dv_down)
-        self.r = _slew(self.r, r, self.dr, self.dr)
+        self.v = _slew(self.v, v, self.dv_up, self.dv_down, batch)
+        self.r = _slew(self.r, r, self.dr, self.dr, batch)
         return MotionCommand(0.0, 0.0, self.v, self.r)
 
 
-def _slew(x, target, up, down):
-    """x moved toward target: |x| grows by at most ``up``, shrinks by at most ``down``."""
-    if is_batch(x) or is_batch(target):
+def _slew(x, target, up, down, batch):
+    """x moved toward target: |x| grows by at most ``up``, shrinks by at most ``down``
+    (``batch``: x and target are (N,) arrays; the caller knows, which saves the checks on one
+    plant)."""
+    if batch:
         x, target = np.asarray(x, float), np.asarray(target, float)
         step = np.where((np.abs(target) > np.abs(x)) & (x * target >= 0.0), up, down)
         return x + np.clip(target - x, -step, step)

@@ -129,26 +129,44 @@ def _scalar_step_source(A, b, c, d, l, k: int = 0) -> str:
     """Source of an unrolled one-plant step with the matrices as exact float literals.
 
     Evaluation order (left to right) is the same as the batch path's, so a batch of plants gives
-    bit-identical results to one-plant runs:
+    the same results as one-plant runs:
       u      = d e + c_0 x_0 + c_1 x_1 + ...
       x_j'   = b_j e + l_j (u_sat - u) + A_j0 x_0 + A_j1 x_1 + ...
+    Terms whose coefficient is exactly 0 are left out, and so are the l_j terms while the output
+    does not saturate (u_sat - u = 0): adding an exact zero leaves a finite sum unchanged (up to
+    the sign of a zero result), so the values are those of the full sums. The realization of
+    ``prepare`` is block diagonal and quasi-triangular: the delivered balance controller's A has
+    33 non-zero entries of 81, its unrolled step ran 99 products before this and 42 now when
+    unsaturated (docs/simulation.md, "Speed").
     """
     n = len(b)
     A, b, c, l = (np.asarray(m, float).tolist() for m in (A, b, c, l))
     d = float(d)
+
+    def total(terms):
+        return " + ".join(terms) if terms else "0.0"
+
+    def row(j, with_w):
+        terms = [f"{b[j]!r} * e"] if b[j] != 0.0 else []
+        if with_w and l[j] != 0.0:
+            terms.append(f"{l[j]!r} * w")
+        return total(terms + [f"{A[j][i]!r} * x{i}" for i in range(n) if A[j][i] != 0.0])
+
+    def state(rows):
+        return "(" + ", ".join(rows) + ("," if n == 1 else "") + ")"
+
     xs = ", ".join(f"x{i}" for i in range(n))
+    u_terms = ([f"{d!r} * e"] if d != 0.0 else []) + [f"{c[i]!r} * x{i}" for i in range(n)
+                                                        if c[i] != 0.0]
     lines = [f"def step(x, e, lim):", f"    {xs}{',' if n == 1 else ''} = x",
-             "    u = " + " + ".join([f"{d!r} * e"] + [f"{c[i]!r} * x{i}" for i in range(n)]),
-             "    us = -lim if u < -lim else (lim if u > lim else u)", "    w = us - u"]
-    rows = []
-    for j in range(n):
-        rows.append(" + ".join([f"{b[j]!r} * e", f"{l[j]!r} * w"]
-                               + [f"{A[j][i]!r} * x{i}" for i in range(n)]))
+             "    u = " + total(u_terms),
+             "    us = -lim if u < -lim else (lim if u > lim else u)", "    w = us - u",
+             "    if w != 0.0:"]
+    saturated = [row(j, True) for j in range(n)]
     if k:  # saturated: the first k (slow) states hold their values
-        held = [f"x{i}" for i in range(k)] + rows[k:]
-        lines.append("    if w != 0.0:")
-        lines.append("        return (" + ", ".join(held) + ("," if n == 1 else "") + "), u, us")
-    lines.append("    return (" + ", ".join(rows) + ("," if n == 1 else "") + "), u, us")
+        saturated[:k] = [f"x{i}" for i in range(k)]
+    lines.append(f"        return {state(saturated)}, u, us")
+    lines.append(f"    return {state([row(j, False) for j in range(n)])}, u, us")
     return "\n".join(lines) + "\n"
 
 

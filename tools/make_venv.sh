@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Create the project's venv (make setup): from the distribution's python3 when it is the same
+# Python version as the python3 on PATH and can make a venv, else from the python3 on PATH.
+#
+# Why: Debian and Ubuntu build their python3 with profile-guided optimization and LTO; an
+# interpreter built by pyenv with its default flags (the python3 on this machine's PATH) is not.
+# Every node, the offline simulator and the tests are pure-Python loops around compiled
+# libraries, so the interpreter's build shows in every figure: one offline 15 s run at 478-480x
+# real time under Debian's 3.11.2 against 420-424x under pyenv's 3.11.7, same packages, same
+# machine (docs/performance.md). Override with BASE_PYTHON=/path/to/python3.
+set -euo pipefail
+venv="${1:?usage: tools/make_venv.sh VENV_DIR}"
+path_py="$(command -v python3 || true)"
+version() { "$1" -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null; }
+
+pick="${BASE_PYTHON:-}"
+if [[ -z "$pick" ]]; then
+    pick="$path_py"
+    for cand in /usr/bin/python3; do
+        [[ -x "$cand" && "$cand" != "$path_py" ]] || continue
+        # the same version as python3 on PATH (the pinned wheels are built for it), and able to
+        # make a venv (Debian ships ensurepip in python3-venv)
+        if [[ -z "$path_py" || "$(version "$cand")" == "$(version "$path_py")" ]] &&
+            "$cand" -c 'import ensurepip, venv' 2>/dev/null; then
+            pick="$cand"
+            break
+        fi
+    done
+fi
+if [[ -z "$pick" ]]; then
+    echo "tools/make_venv.sh: no python3 found (set BASE_PYTHON=/path/to/python3)" >&2
+    exit 1
+fi
+echo "creating $venv from $pick (Python $(version "$pick"))"
+"$pick" -m venv "$venv"
