@@ -11,6 +11,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: setup install demo test bench design clean
 setup: $(VENV)/.deps-installed install
+	@tools/make_venv.sh --check $(VENV)
 
 $(VENV)/.deps-installed: requirements.txt
 	@# the distribution's optimized python3 when it matches the one on PATH (tools/make_venv.sh)

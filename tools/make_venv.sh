@@ -7,9 +7,18 @@
 # Every node, the offline simulator and the tests are pure-Python loops around compiled
 # libraries, so the interpreter's build shows in every figure: one offline 15 s run at 478-480x
 # real time under Debian's 3.11.2 against 420-424x under pyenv's 3.11.7, same packages, same
-# machine (docs/performance.md). Override with BASE_PYTHON=/path/to/python3.
+# machine (docs/simulation.md, "Speed"). Override with BASE_PYTHON=/path/to/python3.
+#
+#   tools/make_venv.sh VENV           create VENV
+#   tools/make_venv.sh --check VENV   say so when an existing VENV was made from another
+#                                     interpreter than the one VENV would be made from now
 set -euo pipefail
-venv="${1:?usage: tools/make_venv.sh VENV_DIR}"
+check=0
+if [[ "${1:-}" == "--check" ]]; then
+    check=1
+    shift
+fi
+venv="${1:?usage: tools/make_venv.sh [--check] VENV_DIR}"
 path_py="$(command -v python3 || true)"
 version() { "$1" -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null; }
 
@@ -30,6 +39,16 @@ fi
 if [[ -z "$pick" ]]; then
     echo "tools/make_venv.sh: no python3 found (set BASE_PYTHON=/path/to/python3)" >&2
     exit 1
+fi
+base_of() { "$1" -c 'import os, sys; print(os.path.realpath(sys._base_executable))' 2>/dev/null; }
+if (( check )); then
+    [[ -x "$venv/bin/python" ]] || exit 0
+    have="$(base_of "$venv/bin/python")" want="$(base_of "$pick")"
+    if [[ -n "$have" && -n "$want" && "$have" != "$want" ]]; then
+        echo "note: $venv was made from $have; a new one would be made from $want" \
+            "(tools/make_venv.sh says why); rm -rf $venv && make setup to switch"
+    fi
+    exit 0
 fi
 echo "creating $venv from $pick (Python $(version "$pick"))"
 "$pick" -m venv "$venv"
