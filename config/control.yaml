@@ -37,6 +37,12 @@ cascade:
       aw_q: 1.0                    # dual-Riccati weights of the observer anti-windup gain
       aw_r: 1.0                    # its measurement-noise weight (with aw_q: the observer
                                    # gain's speed)
+      catch_threshold_deg: 4.0     # a start with |psi_ref - psi| >= this is a catch (not in the
+                                   # paper; cores/balance.py)
+      catch_offset_deg: 1.0        # during a catch the reference moves this far towards the
+                                   # starting side (0 = off): psi overshoot 1.64 -> 0.77 deg
+                                   # from psi(0) = -9.5 deg (docs/simulation.md)
+      catch_time_s: 0.2            # for this long after the start (8 samples at 40 Hz)
     velocity:
       psi_ref_limit_deg: 3.0       # |psi_ref| <= 3 deg, Section 4.1
       tracking_time_s: 0.15        # back-calculation time (0 = the integral time kp/ki, 1.6 s

@@ -609,3 +609,75 @@ def test_a_walk_after_an_unrestored_stop_keeps_the_rest_balance_point():
         v.integ = arr(0.03)
         v.walk_edge(arr(False))
         assert np.all(v.integ == 0.017)
+
+
+def _balance(**catch):
+    from twip_control.cores.balance import BalanceLoop
+    params = dict(CC.load_control_config()["cascade"]["balance"], **catch)
+    return BalanceLoop.from_params(params)
+
+
+def test_the_balance_catch_offsets_the_reference_for_its_time_after_a_large_start():
+    """A start with |psi_ref - psi| >= catch_threshold_deg moves the reference catch_offset_deg
+    towards the starting side for catch_time_s, then not; a small start does not; a reset
+    re-arms it. Checked against the same loop with the offset applied by hand."""
+    off, thr, t_c = 1.0, 4.0, 0.2
+    loop, plain = _balance(), _balance(catch_offset_deg=0.0)
+    n_c = round(t_c / loop.dt)
+    assert n_c == 8 and loop.catch_samples == n_c and plain.catch_samples == 0
+    for start in (-9.5, 6.0):
+        loop.reset()
+        plain.reset()
+        side = math.copysign(math.radians(off), start)
+        for k in range(20):
+            psi = math.radians(start) * (1.0 - k / 20)
+            got = loop.step(0.0, psi)
+            want = plain.step(side if k < n_c else 0.0, psi)
+            assert got == want, (start, k)
+    loop.reset()
+    plain.reset()
+    for k in range(20):  # below the threshold: no catch
+        psi = math.radians(thr - 0.5)
+        assert loop.step(0.0, psi) == plain.step(0.0, psi)
+
+
+def test_the_balance_catch_is_the_same_for_a_batch_and_checks_its_parameters():
+    loop = _balance()
+    one = [_balance() for _ in range(3)]
+    from twip_control.cores.balance import BalanceLoop
+    batch = BalanceLoop.from_params(CC.load_control_config()["cascade"]["balance"], batch=3)
+    starts = np.radians([-9.5, 2.0, 7.0])
+    for k in range(12):
+        psi = starts * (1.0 - k / 12)
+        got = batch.step(np.zeros(3), psi)
+        assert np.array_equal(got, [o.step(0.0, float(p)) for o, p in zip(one, psi)])
+    assert loop.catch is None  # not started yet
+    for key, bad in (("catch_threshold_deg", 0.0), ("catch_offset_deg", -1.0),
+                     ("catch_time_s", 5.0)):
+        with pytest.raises(ParamError, match=f"cascade.balance.{key}"):
+            _balance(**{key: bad})
+
+
+def test_the_balance_catch_starts_when_the_voltage_is_applied():
+    """While the motors get 0 V the cascade resets its loops before every step
+    (CascadeCore.reset_loops): the catch is decided again each time, and its window of
+    catch_time_s starts at the first step whose voltage is applied, as on a start without it."""
+    gated, plain = _balance(), _balance()
+    n_c = gated.catch_samples
+    psi = math.radians(-9.5)
+    for _ in range(5):  # gated: reset before each step, as reset_loops does
+        gated.reset(applied=False)
+        gated.step(0.0, psi)
+    applied = []
+    for k in range(n_c + 3):
+        gated.step(0.0, psi)
+        applied.append(gated.catch_left)
+    plain.reset()
+    want = []
+    for k in range(n_c + 3):
+        plain.step(0.0, psi)
+        want.append(plain.catch_left)
+    assert applied == want and want[n_c - 1] == 0 and want[n_c - 2] == 1
+    cas = CC.build_cascade(CC.load_control_config())
+    cas.reset_loops()
+    assert cas.balance.catch is None and cas.balance._first_applied is False

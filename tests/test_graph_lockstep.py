@@ -23,6 +23,7 @@ def _offline(scenario, duration, seed):
 @pytest.mark.parametrize("scenario,duration,seed", [
     ("walk_assist", 4.0, 3),   # push on the handrail from t = 2 s: intent -> walk
     ("goto", 10.5, 1),         # the goal arrives at t = 10 s: goal + odometry path
+    ("position_hold", 3.0, 2),  # psi(0) = -9.5 deg: the balance loop's catch (cores/balance.py)
 ])
 def test_lockstep_graph_equals_offline(tmp_path, scenario, duration, seed):
     run = L.run_graph(scenario, "lockstep", seed=seed, run_dir=tmp_path, duration_s=duration,

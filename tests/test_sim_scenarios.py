@@ -19,26 +19,22 @@ from twip_sim import offline
 DELIVERED = (None, None, None)
 PAPER = offline.parse_sets(offline.paper_outer_loop_sets())
 NOMINAL = offline.parse_sets(offline.NOMINAL_OUTER_LOOPS)
-# the delivered gains on the wheel speed v, with the old tracking time (the integral time) and
-# with the delivered 0.15 s
-ON_V = offline.parse_sets(offline.WHEEL_SPEED_LOOP)
-ON_V_TT = offline.parse_sets(("cascade.momentum_lever_m=0.0",))
+# the balance loop without its catch (cores/balance.py), and so the delivered gains on the wheel
+# speed v, with the old tracking time (the integral time) and with the delivered 0.15 s: the
+# velocity loop's share of the overshoot alone
+NO_CATCH_SET = ("cascade.balance.catch_offset_deg=0.0",)
+NO_CATCH = offline.parse_sets(NO_CATCH_SET)
+ON_V = offline.parse_sets(offline.WHEEL_SPEED_LOOP + NO_CATCH_SET)
+ON_V_TT = offline.parse_sets(("cascade.momentum_lever_m=0.0",) + NO_CATCH_SET)
 _cache = {}
 
 XF_VELOCITY_LOOP = ("Eq. (15) C_v gives the velocity loop a damping ratio of about 0.2 on this "
                     "plant (v' ~ 5 m/s^2/rad x psi): speed overshoots ~80 %, stops take metres")
 XF_POSITION = ("the delivered tuning keeps C_p at 0.5 so that all 1331 plants settle; psi settles "
-               "at ~1.8 s with the robot still ~130 mm behind the hold point, and the return "
+               "at ~2.15 s with the robot still ~140 mm behind the hold point, and the return "
                "waits for the velocity integrator to learn the 1 deg balance point, so P "
-               "MAE/RMSE after settling are 23/41 mm; the nominal-tuned outer loops reach "
+               "MAE/RMSE after settling are 19/35 mm; the nominal-tuned outer loops reach "
                "4.4/7.3 mm but leave 415 plants unsettled (docs/simulation.md)")
-XF_RECOVERY = ("recovering from psi(0) = -9.5 deg the delivered balance loop alone (psi_ref = 0) "
-               "overshoots its reference by ~2 deg (a fast bump after the -5 V saturation); on "
-               "the momentum speed the outer loops add little to it: 1.64 deg (on the wheel "
-               "speed they push psi_ref to its 3 deg limit: 5.35 deg). Open-loop optimal "
-               "voltages (LP on the linear pitch mode, 40 Hz ZOH, |V_psi| <= 5 V) reach 0.97 deg "
-               "with P MAE 0; it needs a full-state catch, prototyped and not shipped "
-               "(docs/simulation.md, 'Table 2 overshoots')")
 
 
 def sim(name, tuning, **kw):
@@ -91,18 +87,25 @@ def test_momentum_speed_keeps_the_outer_loops_out_of_the_catch():
     loop sees the catch's 1.5 m/s roll-back and leans psi_ref to its 3 deg limit (overshoot
     > 5 deg); on the momentum speed (the default) the overshoot is under 2 deg, below the
     balance loop's own bump, and the robot rolls back less."""
-    m0, m0tt, m1 = (sim("position_hold", t).metrics for t in (ON_V, ON_V_TT, DELIVERED))
+    m0, m0tt, m1 = (sim("position_hold", t).metrics for t in (ON_V, ON_V_TT, NO_CATCH))
     assert m0["psi"]["overshoot_deg"] > 5.0 and m0tt["psi"]["overshoot_deg"] > 5.0
     assert m1["psi"]["overshoot_deg"] < 2.0
     assert m1["position_max_excursion_mm"] < m0["position_max_excursion_mm"] - 5.0
-    bal = sim("balance", DELIVERED).metrics["psi"]["overshoot_deg"]
+    bal = sim("balance", NO_CATCH).metrics["psi"]["overshoot_deg"]
     assert m1["psi"]["overshoot_deg"] < bal
 
 
-@pytest.mark.xfail(strict=True, reason=XF_RECOVERY)
-def test_position_hold_psi_overshoot_within_table2():
-    ok = table2_ok(sim("position_hold", DELIVERED).metrics)
-    assert ok["psi_overshoot"]
+def test_position_hold_psi_overshoot_within_table2_by_the_balance_catch():
+    """Table 2's 0.97 deg psi overshoot, with the other psi bounds, on five noise seeds: the
+    balance loop's catch (cores/balance.py) aims 1 deg behind upright for the first 0.2 s.
+    Without it the loop's own bump after the -5 V saturation gives 1.64 deg."""
+    for seed in range(5):
+        m = sim("position_hold", DELIVERED, seed=seed).metrics
+        ok = table2_ok(m)
+        assert all(ok[k] for k in ("psi_overshoot", "rise", "settling", "psi_mae",
+                                   "psi_rmse", "p_overshoot")), (seed, m)
+    m0 = sim("position_hold", NO_CATCH).metrics
+    assert m0["psi"]["overshoot_deg"] > 1.5 and not table2_ok(m0)["psi_overshoot"]
 
 
 @pytest.mark.xfail(strict=True, reason=XF_POSITION)

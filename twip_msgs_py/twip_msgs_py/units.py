@@ -110,6 +110,9 @@ NAME_RANGES = {
     "plant_sim.motor_voltage_limit_v": (0.0, 48.0),
     # observer anti-windup weights (cores/balance.py, cores/steering.py: > 0)
     "aw_q": (POSITIVE, None), "aw_r": (POSITIVE, None),
+    # the balance loop's catch (cores/balance.py)
+    "balance.catch_threshold_deg": _pos(90.0), "balance.catch_offset_deg": (0.0, 10.0),
+    "balance.catch_time_s": (0.0, 2.0),
     # cascade (cores/cascade.py, position.py, odometry.py)
     "pitch_to_accel_mps2": (POSITIVE, below(100.0)), "momentum_lever_m": (0.0, below(2.0)),
     "position.speed_limit_mps": _pos(10.0), "position.walk_speed_limit_mps": _pos(10.0),
