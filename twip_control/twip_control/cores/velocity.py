@@ -92,15 +92,19 @@ class VelocityLoop:
             kept = np.logical_or(self.unrestored, np.logical_and(ended, np.logical_not(restore)))
             store = np.logical_and(begin, np.logical_not(kept))
             self.unrestored = np.logical_and(kept, np.logical_not(begin))
-        else:
+            self.rest_integ = where(store, self.integ, self.rest_integ)
+            if self.restore_after_walk:
+                self.integ = where(end, self.rest_integ, self.integ)
+        else:  # one plant's flags: plain conditionals
             begin, ended = walking and not self.walking, self.walking and not walking
             end = ended and restore
             kept = self.unrestored or (ended and not restore)
             store = begin and not kept
             self.unrestored = kept and not begin
-        self.rest_integ = where(store, self.integ, self.rest_integ)
-        if self.restore_after_walk:
-            self.integ = where(end, self.rest_integ, self.integ)
+            if store:
+                self.rest_integ = self.integ
+            if end and self.restore_after_walk:
+                self.integ = self.rest_integ
         self.walking = walking
 
     def step(self, v_ref, v, hold=False):
