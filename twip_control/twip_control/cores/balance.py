@@ -84,8 +84,9 @@ class BalanceLoop:
             else:
                 self.catch = (math.copysign(self.catch_offset, e0)
                               if abs(e0) >= self.catch_threshold else 0.0)
-            # a step whose voltage is not applied does not count
-            self.catch_left = self.catch_samples + (0 if self._first_applied else 1)
+            self.catch_left = self.catch_samples
+            if self.catch_left and not self._first_applied:
+                self.catch_left += 1  # a step whose voltage is not applied does not count
         if self.catch_left:
             self.catch_left -= 1
             psi_ref = psi_ref + self.catch
