@@ -658,26 +658,27 @@ def test_the_balance_catch_is_the_same_for_a_batch_and_checks_its_parameters():
             _balance(**{key: bad})
 
 
-def test_the_balance_catch_starts_when_the_voltage_is_applied():
-    """While the motors get 0 V the cascade resets its loops before every step
-    (CascadeCore.reset_loops): the catch is decided again each time, and its window of
-    catch_time_s starts at the first step whose voltage is applied, as on a start without it."""
-    gated, plain = _balance(), _balance()
-    n_c = gated.catch_samples
+def test_the_balance_catch_starts_at_the_sample_the_motors_engage():
+    """While the motors get 0 V the cascade node resets its loops before every step, judged by
+    the previous sample's motor command (nodes/cascade.py, tests/test_loops_hold.py): the step
+    of the sample the motors engage at still follows a reset and its voltage is applied. The
+    catch is decided again at each reset, and its window runs catch_time_s from that sample,
+    as on a start without gating (an offline run)."""
+    cas_gated = CC.build_cascade(CC.load_control_config())
+    cas_plain = CC.build_cascade(CC.load_control_config())
+    n_c = cas_gated.balance.catch_samples
     psi = math.radians(-9.5)
-    for _ in range(5):  # gated: reset before each step, as reset_loops does
-        gated.reset(applied=False)
-        gated.step(0.0, psi)
-    applied = []
-    for k in range(n_c + 3):
-        gated.step(0.0, psi)
-        applied.append(gated.catch_left)
-    plain.reset()
-    want = []
-    for k in range(n_c + 3):
-        plain.step(0.0, psi)
-        want.append(plain.catch_left)
-    assert applied == want and want[n_c - 1] == 0 and want[n_c - 2] == 1
-    cas = CC.build_cascade(CC.load_control_config())
-    cas.reset_loops()
-    assert cas.balance.catch is None and cas.balance._first_applied is False
+
+    def step(cas, reset):
+        cas.odometry(psi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        if reset:
+            cas.reset_loops()
+        return cas.step(0.0, 0.0).v_psi, cas.balance.catch_left
+    for _ in range(5):  # motors at 0 V: each step follows a reset
+        step(cas_gated, True)
+    # the engagement sample (its step still follows a reset), then the applied samples after
+    gated = [step(cas_gated, k == 0) for k in range(n_c + 3)]
+    plain = [step(cas_plain, False) for k in range(n_c + 3)]
+    assert [c for _, c in gated] == [c for _, c in plain]
+    assert [c for _, c in plain][n_c - 1] == 0 and [c for _, c in plain][n_c - 2] == 1
+    assert gated[0][0] == plain[0][0]  # the same first applied voltage: the catch's included

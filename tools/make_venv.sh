@@ -40,7 +40,8 @@ if [[ -z "$pick" ]]; then
     echo "tools/make_venv.sh: no python3 found (set BASE_PYTHON=/path/to/python3)" >&2
     exit 1
 fi
-base_of() { "$1" -c 'import os, sys; print(os.path.realpath(sys._base_executable))' 2>/dev/null; }
+# the interpreter a venv was made from (itself for a plain interpreter); "" when it cannot say
+base_of() { "$1" -c 'import os, sys; print(os.path.realpath(sys._base_executable))' 2>/dev/null || true; }
 if (( check )); then
     [[ -x "$venv/bin/python" ]] || exit 0
     have="$(base_of "$venv/bin/python")" want="$(base_of "$pick")"

@@ -416,8 +416,10 @@ def run(seed=0, bp=1.0, noise=None, sim=None, plant=None, **kw):
     from twip_control.cores.cascade import CascadeOutput
     from twip_sim import offline
     # the cascade the recovery hands over to, as every figure in docs/simulation.md was measured:
-    # the delivered outer loops on the wheel speed (the delivered design until 2026-12-13)
-    _, control, _ = offline.parse_sets(offline.WHEEL_SPEED_LOOP)
+    # the delivered outer loops on the wheel speed (the delivered design until 2026-12-13),
+    # without the balance loop's catch (2026-12-22; the recovery does the catch itself)
+    _, control, _ = offline.parse_sets(offline.WHEEL_SPEED_LOOP +
+                                       ("cascade.balance.catch_offset_deg=0.0",))
     sc, st, bpv = offline.build("position_hold", "paper", seed, bp, noise, sim_overrides=sim,
                                 plant_overrides=plant, control_overrides=control)
     A, B, coeffs = _model()

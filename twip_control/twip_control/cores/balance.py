@@ -65,14 +65,14 @@ class BalanceLoop:
                    math.radians(number(params, "catch_offset_deg", w, 0, 10)),
                    number(params, "catch_time_s", w, 0, 2))
 
-    def reset(self, batch="keep", applied: bool = True) -> None:
-        """The controller from rest and the catch re-armed. ``applied`` False: the next step's
-        voltage is not applied (the motors get 0 V, CascadeCore.reset_loops), so the catch's
-        ``catch_time_s`` starts after it, at the first step whose voltage is."""
+    def reset(self, batch="keep") -> None:
+        """The controller from rest and the catch re-armed. While the motors get 0 V the
+        cascade node resets the loops before every step (CascadeCore.reset_loops), judged by
+        the previous sample's motor command; so the step of the sample the motors engage at
+        still follows a reset, its voltage is applied, and the catch's window starts there."""
         self.lti.reset(batch)
         self.catch = None  # the reference offset of the current catch (rad), set at the start
         self.catch_left = 0  # samples of it still to apply
-        self._first_applied = applied
 
     def step(self, psi_ref, psi):
         """psi_ref, psi (rad) -> V_psi (V), saturated."""
@@ -85,8 +85,6 @@ class BalanceLoop:
                 self.catch = (math.copysign(self.catch_offset, e0)
                               if abs(e0) >= self.catch_threshold else 0.0)
             self.catch_left = self.catch_samples
-            if self.catch_left and not self._first_applied:
-                self.catch_left += 1  # a step whose voltage is not applied does not count
         if self.catch_left:
             self.catch_left -= 1
             psi_ref = psi_ref + self.catch

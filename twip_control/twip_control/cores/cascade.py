@@ -100,8 +100,7 @@ class CascadeCore:
         point, the velocity integrator starts from ``initial_psi_ref_deg`` and the balance
         controller from rest. Used while the motors get 0 V (safety.applied_voltage), so the
         loops do not wind up on an output that is not applied; /odom stays continuous."""
-        self.balance.reset(applied=False)  # its catch window starts when the voltage is applied
-        for c in (self.velocity, self.position):
+        for c in (self.balance, self.velocity, self.position):
             c.reset()
 
     def odometry(self, psi, dpsi, phi, dphi, enc_l, enc_r, denc_l, denc_r) -> OdomState:

@@ -136,8 +136,8 @@ def _scalar_step_source(A, b, c, d, l, k: int = 0) -> str:
     does not saturate (u_sat - u = 0): adding an exact zero leaves a finite sum unchanged (up to
     the sign of a zero result), so the values are those of the full sums. The realization of
     ``prepare`` is block diagonal and quasi-triangular: the delivered balance controller's A has
-    33 non-zero entries of 81, its unrolled step ran 99 products before this and 42 now when
-    unsaturated (docs/simulation.md, "Speed").
+    33 non-zero entries of 81, so its unsaturated state update runs 42 products instead of 99
+    (plus the output's 10; docs/simulation.md, "Speed").
     """
     n = len(b)
     A, b, c, l = (np.asarray(m, float).tolist() for m in (A, b, c, l))
