@@ -22,26 +22,23 @@ venv="${1:?usage: tools/make_venv.sh [--check] VENV_DIR}"
 path_py="$(command -v python3 || true)"
 version() { "$1" -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null; }
 
-pick="${BASE_PYTHON:-}"
-if [[ -z "$pick" ]]; then
-    pick="$path_py"
-    for cand in /usr/bin/python3; do
-        [[ -x "$cand" && "$cand" != "$path_py" ]] || continue
-        # the same version as python3 on PATH (the pinned wheels are built for it), and able to
-        # make a venv (Debian ships ensurepip in python3-venv)
-        if [[ -z "$path_py" || "$(version "$cand")" == "$(version "$path_py")" ]] &&
-            "$cand" -c 'import ensurepip, venv' 2>/dev/null; then
-            pick="$cand"
-            break
-        fi
-    done
+dist=/usr/bin/python3
+pick="${BASE_PYTHON:-$path_py}"
+# the distribution's, unless BASE_PYTHON says otherwise: when it is the same version as python3
+# on PATH (the pinned wheels are built for it) and can make a venv (Debian: python3-venv)
+if [[ -z "${BASE_PYTHON:-}" && -x "$dist" && "$dist" != "$path_py" ]] &&
+    [[ -z "$path_py" || "$(version "$dist")" == "$(version "$path_py")" ]] &&
+    "$dist" -c 'import ensurepip, venv' 2>/dev/null; then
+    pick="$dist"
 fi
 if [[ -z "$pick" ]]; then
     echo "tools/make_venv.sh: no python3 found (set BASE_PYTHON=/path/to/python3)" >&2
     exit 1
 fi
 # the interpreter a venv was made from (itself for a plain interpreter); "" when it cannot say
-base_of() { "$1" -c 'import os, sys; print(os.path.realpath(sys._base_executable))' 2>/dev/null || true; }
+base_of() {
+    "$1" -c 'import os, sys; print(os.path.realpath(sys._base_executable))' 2>/dev/null || true
+}
 if (( check )); then
     [[ -x "$venv/bin/python" ]] || exit 0
     have="$(base_of "$venv/bin/python")" want="$(base_of "$pick")"

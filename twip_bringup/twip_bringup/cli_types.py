@@ -19,13 +19,30 @@ then creates missing parent folders and says so on stderr, so hours of computati
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import pathlib
+import signal
 import sys
-from typing import Callable, Optional
+from typing import Callable, Iterator, Optional
 
 SEED_MAX = 2**31 - 1  # plant_sim's seed parameter range (twip_sim.nodes.plant_sim SPECS)
+
+
+@contextlib.contextmanager
+def ctrl_c_flag() -> Iterator[list]:
+    """A list that Ctrl-C (SIGINT) appends to instead of raising KeyboardInterrupt, for a loop
+    around rclpy's ``spin_once`` to test between two spins; the previous handler is back on exit.
+    Raised inside ``spin_once``, the KeyboardInterrupt can land in rclpy's conversion of a
+    message for a callback and arrive as pybind11's "Unable to convert call argument" (exit
+    status 1, not 130)."""
+    seen: list = []
+    old = signal.signal(signal.SIGINT, lambda *_: seen.append(True))
+    try:
+        yield seen
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 class UsageError(ValueError):

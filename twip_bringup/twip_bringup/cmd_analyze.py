@@ -314,7 +314,6 @@ def collect_live(stop_after_samples=None, quiet_s=0.3) -> dict:
     """Subscribe to the analysis topics of a running graph until SIGINT (or N attitude
     samples), then return the series for run_arrays. The QoS keeps a burst from a lockstep
     run in the DDS queue (depth 1000)."""
-    import signal as _signal
     import time
 
     import rclpy
@@ -322,40 +321,39 @@ def collect_live(stop_after_samples=None, quiet_s=0.3) -> dict:
     from rclpy.qos import QoSProfile
     from rclpy.signals import SignalHandlerOptions
 
+    from twip_bringup.cli_types import ctrl_c_flag
     from twip_msgs_py import contract
     from twip_msgs_py.qos import qos_profile
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    old = _signal.signal(_signal.SIGINT, lambda *_: stop.append(1))
-    node = rclpy.create_node("analyze_live")
-    series: dict[str, list] = {k: [] for k in TOPIC_KEYS}
-    for k in TOPIC_KEYS:
-        t = contract.topic(k)
-        prof = qos_profile(t)
-        node.create_subscription(t.msg_class(), t.name, series[k].append, QoSProfile(
-            history=prof.history, depth=1000, reliability=prof.reliability,
-            durability=prof.durability))
-    print("twip analyze --live: listening (Ctrl-C to stop and compute)", file=sys.stderr,
-          flush=True)
-    ex = rclpy.executors.SingleThreadedExecutor()
-    ex.add_node(node)
-    try:
-        while not stop:
-            ex.spin_once(timeout_sec=0.1)
-            if stop_after_samples and max(len(series["ground_truth"]),
-                                          len(series["imu"])) >= stop_after_samples:
-                break
-        n, t_quiet = -1, time.monotonic()
-        while time.monotonic() - t_quiet < quiet_s:  # drain what is queued
-            ex.spin_once(timeout_sec=0.02)
-            total = sum(len(v) for v in series.values())
-            if total != n:
-                n, t_quiet = total, time.monotonic()
-    finally:
-        _signal.signal(_signal.SIGINT, old)
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown()
+    with ctrl_c_flag() as stop:
+        node = rclpy.create_node("analyze_live")
+        series: dict[str, list] = {k: [] for k in TOPIC_KEYS}
+        for k in TOPIC_KEYS:
+            t = contract.topic(k)
+            prof = qos_profile(t)
+            node.create_subscription(t.msg_class(), t.name, series[k].append, QoSProfile(
+                history=prof.history, depth=1000, reliability=prof.reliability,
+                durability=prof.durability))
+        print("twip analyze --live: listening (Ctrl-C to stop and compute)", file=sys.stderr,
+              flush=True)
+        ex = rclpy.executors.SingleThreadedExecutor()
+        ex.add_node(node)
+        try:
+            while not stop:
+                ex.spin_once(timeout_sec=0.1)
+                if stop_after_samples and max(len(series["ground_truth"]),
+                                              len(series["imu"])) >= stop_after_samples:
+                    break
+            n, t_quiet = -1, time.monotonic()
+            while time.monotonic() - t_quiet < quiet_s:  # drain what is queued
+                ex.spin_once(timeout_sec=0.02)
+                total = sum(len(v) for v in series.values())
+                if total != n:
+                    n, t_quiet = total, time.monotonic()
+        finally:
+            ex.shutdown()
+            node.destroy_node()
+            rclpy.shutdown()
     return series
 
 

@@ -13,7 +13,6 @@ nothing changed. Exit status: 0 done (or nothing to change), 1 refused or no ans
 from __future__ import annotations
 
 import re
-import signal
 import sys
 import time
 from typing import Optional
@@ -157,8 +156,6 @@ def run(args) -> int:
                     f"no {what} within --timeout {args.timeout:g} s{bad}: {hint}")
             ex.spin_once(timeout_sec=0.02)
 
-    interrupted: list = []  # --follow: Ctrl-C seen (the SIGINT handler below)
-    old_sigint = None
     try:
         if args.action == "state":
             spin_until(lambda: decisions, "decision on /safety/state")
@@ -166,26 +163,22 @@ def run(args) -> int:
             sys.stdout.flush()
             last, quiet = time.monotonic(), False
             if args.follow:
-                # Ctrl-C ends the loop between two spins: a KeyboardInterrupt raised inside
-                # spin_once can land in rclpy's conversion of a message for the callback, and
-                # arrives as pybind11's "Unable to convert call argument" (exit 1, not 130)
-                old_sigint = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
-            while args.follow:
-                if interrupted:
-                    raise KeyboardInterrupt  # exit status 130, as --follow's help says
-                seen = len(decisions)
-                ex.spin_once(timeout_sec=0.1)
-                for d in decisions[seen:]:
-                    if d.get("transitions") or d.get("refused"):
-                        print(transition_line(d))
-                        sys.stdout.flush()
-                if len(decisions) > seen:
-                    last, quiet = time.monotonic(), False
-                elif not quiet and time.monotonic() - last > args.timeout:
-                    quiet = True  # said once per silence: the supervisor or the samples stopped
-                    print(f"twip safety: no decision for {args.timeout:g} s (still following)",
-                          file=sys.stderr)
-                del decisions[:-1]
+                with cli_types.ctrl_c_flag() as interrupted:  # Ctrl-C ends it between spins
+                    while not interrupted:
+                        seen = len(decisions)
+                        ex.spin_once(timeout_sec=0.1)
+                        for d in decisions[seen:]:
+                            if d.get("transitions") or d.get("refused"):
+                                print(transition_line(d))
+                                sys.stdout.flush()
+                        if len(decisions) > seen:
+                            last, quiet = time.monotonic(), False
+                        elif not quiet and time.monotonic() - last > args.timeout:
+                            quiet = True  # said once per silence: the supervisor or samples stopped
+                            print(f"twip safety: no decision for {args.timeout:g} s (still "
+                                  "following)", file=sys.stderr)
+                        del decisions[:-1]
+                raise KeyboardInterrupt  # exit status 130, as --follow's help says
             return 0
         # the decisions flowing first: the outcome must not be lost to a subscription that
         # matches after the request was decided
@@ -215,7 +208,5 @@ def run(args) -> int:
         print(text)
         return status
     finally:
-        if old_sigint is not None:
-            signal.signal(signal.SIGINT, old_sigint)
         node.destroy_node()
         rclpy.shutdown()
