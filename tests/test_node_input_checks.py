@@ -68,6 +68,14 @@ def test_a_decision_stamped_far_ahead_is_refused_one_period_ahead_is_not():
         state_from_msg(_msg(now + 10**18), now_ns=now, max_future=0.05)
 
 
+def test_a_value_named_stamp_ns_cannot_replace_the_checked_header_stamp():
+    now = 1_000_000_000
+    forged = cv.diagnostics_to_msg(now, NAME, DiagnosticStatus.OK, "balancing: engaged",
+                                   {**GOOD, "stamp_ns": 9 * 10**18})
+    with pytest.raises(cv.ContractError, match="stamp_ns='9000000000000000000': a reserved key"):
+        state_from_msg(forged, now_ns=now, max_future=0.05)
+
+
 def test_a_status_of_another_node_is_not_a_decision():
     msg = cv.diagnostics_to_msg(0, "mixer", DiagnosticStatus.OK, "ok", GOOD)
     with pytest.raises(cv.ContractError, match="no status named 'safety_supervisor'"):

@@ -76,6 +76,9 @@ def state_from_msg(msg, now_ns=None, max_age=math.inf, max_future=None) -> dict:
     if max_future is not None:
         cv.check_stamp("safety_state", out["stamp_ns"], now_ns, max_age, max_future)
     raw = d[NAME]
+    if "stamp_ns" in raw:  # the header's stamp, checked above: a value must not replace it
+        raise cv.ContractError(f"{name}: stamp_ns={raw['stamp_ns']!r}: a reserved key (the "
+                               "decision's time is its header stamp)")
     for k, v in raw.items():
         if v in ("True", "False"):
             out[k] = v == "True"
