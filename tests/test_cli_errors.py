@@ -297,8 +297,8 @@ def test_replay_says_when_a_topic_has_no_subscriber_after_the_wait(tmp_path):
 @pytest.mark.parametrize("bad,needle", [
     ("plant_sim.params=table1", "set by --params"),
     ("plant_sim.balance_point_deg=3", "set by --balance-point"),
-    ("mixer.motor_voltage_limit_v=1e9", "outside the range (0.0, 48.0] of this key"),
-    ("cascade.balance.voltage_limit_v=-1.0", "outside the range (0.0, 48.0] of this key"),
+    ("mixer.motor_voltage_limit_v=1e9", "outside the range (0.0, 24.0] of this key"),
+    ("cascade.balance.voltage_limit_v=-1.0", "outside the range (0.0, 24.0] of this key"),
     ("plant_sim.noise=maybe", "plant_sim.noise='maybe': expected true or false"),
 ])
 def test_set_keys_the_run_would_ignore_or_a_node_would_refuse_are_refused(bad, needle, capsys):

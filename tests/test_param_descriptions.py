@@ -60,7 +60,7 @@ def test_a_running_node_describes_its_parameters_with_the_config_comment():
         expected = describe("mixer", "motor_voltage_limit_v")
         assert expected and expected.endswith("(control.yaml)")
         assert d.description == expected
-        assert d.floating_point_range[0].to_value == 48.0  # the unit's range (_v)
+        assert d.floating_point_range[0].to_value == 24.0  # the unit's range (_v): convert.MAX_VOLTAGE
         assert 0.0 < d.floating_point_range[0].from_value < 1e-300  # > 0: the mixer refuses 0 V
     finally:
         node.destroy_node()

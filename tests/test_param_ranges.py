@@ -100,8 +100,8 @@ def test_every_description_says_more_than_the_name(declared):
 @pytest.mark.parametrize("node,name,lo,hi", [
     ("safety_supervisor", "safety.supervisor.fall_angle_deg", POSITIVE, 45.0),
     ("safety_supervisor", "safety.supervisor.engage_angle_deg", POSITIVE, 10.0),
-    ("mixer", "motor_voltage_limit_v", POSITIVE, 48.0),
-    ("plant_sim", "motor_voltage_limit_v", 0.0, 48.0),  # the plant's clamp may be 0 V
+    ("mixer", "motor_voltage_limit_v", POSITIVE, 24.0),  # convert.MAX_VOLTAGE
+    ("plant_sim", "motor_voltage_limit_v", 0.0, 24.0),  # the plant's clamp may be 0 V
     ("plant_sim", "imu.angle_noise_deg", 0.0, 360.0),
     ("plant_sim", "hand_push_fraction", 0.0, 1.0),
     ("plant_sim", "balance_point_deg", -360.0, 360.0),  # signed

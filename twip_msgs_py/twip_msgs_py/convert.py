@@ -24,7 +24,7 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
-from twip_msgs_py import contract
+from twip_msgs_py import contract, units
 from twip_msgs_py.frames import pitch_yaw_to_quat, quat_to_pitch_yaw  # noqa: F401 (re-exported)
 from twip_msgs_py.contract import topic
 
@@ -217,7 +217,7 @@ def joints_from_msg(msg: JointState, key: str, require=("position",),
 WHEEL_JOINT_LIMITS = {"position": 1e9, "velocity": 200.0}
 
 
-MAX_VOLTAGE = 24.0  # sanity bound: above the 22.2 V battery pack of Section 2 nothing is real
+MAX_VOLTAGE = units.MAX_VOLTAGE_V  # sanity bound: above the 22.2 V pack of Section 2 nothing is real
 
 
 def motor_cmd_to_msg(stamp_ns: int, v_left: float, v_right: float,

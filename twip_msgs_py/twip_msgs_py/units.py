@@ -27,10 +27,15 @@ def below(x: float) -> float:
     return math.nextafter(x, -math.inf)
 
 
+#: The largest voltage any message or limit may carry (V): above the 22.2 V battery pack of
+#: Section 2 nothing is real. convert.MAX_VOLTAGE checks the voltage messages against it, so a
+#: limit parameter cannot be set where the node's own messages would be refused.
+MAX_VOLTAGE_V = 24.0
+
 #: (suffix, lo, hi): the physical range of a unit. Angles (_deg) and the other magnitudes are
 #: non-negative unless the table below says otherwise (offsets, balance points, initial angles).
 SUFFIX_RANGES = (
-    ("_v", 0.0, 48.0), ("_deg", 0.0, 360.0), ("_dps", 0.0, 2000.0), ("_s", 0.0, 60.0),
+    ("_v", 0.0, MAX_VOLTAGE_V), ("_deg", 0.0, 360.0), ("_dps", 0.0, 2000.0), ("_s", 0.0, 60.0),
     ("_hz", 0.0, 1e6), ("_n", 0.0, 1000.0), ("_nm", 0.0, 100.0),
     ("_m", 0.0, 1000.0), ("_mps", 0.0, 10.0), ("_mps2", 0.0, 100.0), ("_ohm", 0.0, 1e9),
     ("_rad_s", -1e6, 1e6),
@@ -106,8 +111,8 @@ NAME_RANGES = {
     "max_heading_error_deg": _pos(180.0),  # cores/steering.py: (0, 180]
     "floor_contact_deg": (POSITIVE, below(90.0)),  # twip_sim/plant.py: (0, 90)
     # voltage limits (cores: > 0; plant_sim's motor driver clamp: >= 0, twip_sim/_cfg.py)
-    "motor_voltage_limit_v": _pos(48.0), "voltage_limit_v": _pos(48.0),
-    "plant_sim.motor_voltage_limit_v": (0.0, 48.0),
+    "motor_voltage_limit_v": _pos(MAX_VOLTAGE_V), "voltage_limit_v": _pos(MAX_VOLTAGE_V),
+    "plant_sim.motor_voltage_limit_v": (0.0, MAX_VOLTAGE_V),
     # observer anti-windup weights (cores/balance.py, cores/steering.py: > 0)
     "aw_q": (POSITIVE, None), "aw_r": (POSITIVE, None),
     # the balance loop's catch (cores/balance.py)
@@ -178,7 +183,7 @@ def range_for(name: str, node: Optional[str] = None):
 
 
 def interval(lo, hi) -> str:
-    """The range as an interval: '[0.0, 48.0]', '(0.0, 48.0]' (> 0), '[0.0, 90.0)' (< 90),
+    """The range as an interval: '[0.0, 24.0]', '(0.0, 24.0]' (> 0), '[0.0, 90.0)' (< 90),
     '[1.0, inf)' (no upper limit)."""
     a = "(0.0" if lo == POSITIVE else ("(-inf" if lo is None else f"[{lo!r}")
     if hi is None:
