@@ -71,3 +71,15 @@ def test_rates_span_refused_readings_and_stale_stamps_are_refused(drv):
     _feed(drv, 16, (1015, 90))
     assert drv.out[-1].velocity == pytest.approx(rate)
     assert drv.out[-1].position[0] == pytest.approx(1015 * SCALE)
+
+
+def test_a_refused_reading_is_logged_with_its_reason_and_warns_in_diagnostics(drv, capfd):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    _feed(drv, 0, (100, 200))
+    assert drv.diagnostics_level()[0] == DiagnosticStatus.OK
+    _feed(drv, 1, (4096 + 3, 200))  # outside the encoder's range: refused by the core
+    err = capfd.readouterr().err
+    line = [ln for ln in err.splitlines() if "rejected:" in ln]
+    assert len(line) == 1 and drv.last_error in line[0], err
+    assert "4099" in drv.last_error, drv.last_error  # the offending count is named
+    assert drv.diagnostics_level() == (DiagnosticStatus.WARN, drv.last_error)

@@ -448,9 +448,7 @@ class ShellNode(Node):
                 else:
                     value = parse(msg)
             except cv.ContractError as e:
-                self.counts[f"{key}.rejected"] += 1
-                self.last_error = str(e)
-                self.get_logger().warning(f"rejected: {e}", throttle_duration_sec=1.0)
+                self.reject(f"{key}.rejected", str(e))
                 return
             try:
                 handle(value)
@@ -481,6 +479,14 @@ class ShellNode(Node):
 
     def count(self, name: str, n: int = 1) -> None:
         self.counts[name] = self.counts.get(name, 0) + n
+
+    def reject(self, counter: str, reason: str) -> None:
+        """An input refused (by the contract's check or a node's own): counted in ``counter``
+        (a ``.rejected`` counter makes /diagnostics WARN), kept as ``last_error`` and logged,
+        throttled to one line a second, so a refusal is never silent."""
+        self.count(counter)
+        self.last_error = reason
+        self.get_logger().warning(f"rejected: {reason}", throttle_duration_sec=1.0)
 
     # ---------------------------------------------------------------- diagnostics
     def diagnostics_values(self) -> dict:

@@ -217,8 +217,7 @@ class DeviceEmulator(ShellNode):
         try:
             msg = cv.motor_cmd_to_msg(cv.sample_stamp_ns(cmd.sample, self.period_ns), *v)
         except cv.ContractError as e:
-            self.count("device_motor_cmd.rejected")
-            self.last_error = str(e)
+            self.reject("device_motor_cmd.rejected", str(e))
             return
         self.pub_cmd.publish(msg)
         self.count("device_motor_cmd.published")

@@ -44,20 +44,18 @@ class EncoderDriver(ShellNode):
         self.mark_started()
         last = self.last_stamp
         if last is not None and s.stamp_ns <= last:  # a repeat or reordered message
-            self.count("device_encoders.rejected")
             self.count("device_encoders.stamp_not_newer")
-            self.last_error = (f"/device/encoders stamp {s.stamp_ns * 1e-9:.6f} s is not newer "
-                               f"than the last accepted {last * 1e-9:.6f} s: refused")
-            self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            self.reject("device_encoders.rejected",
+                        f"/device/encoders stamp {s.stamp_ns * 1e-9:.6f} s is not newer than the "
+                        f"last accepted {last * 1e-9:.6f} s: refused")
             return
         gap = 1.0 if last is None else (s.stamp_ns - last) / self.period_ns
         periods = gap if gap > self.core.max_gap_periods else 1 + self.refused_since
         try:
             w = self.core.step(*s.position, periods)
         except ValueError as e:  # counts outside the encoder's range: the core is unchanged
-            self.count("device_encoders.rejected")
             self.refused_since += 1
-            self.last_error = str(e)
+            self.reject("device_encoders.rejected", str(e))
             return
         self.last_stamp, self.refused_since = s.stamp_ns, 0
         if w is None:  # a gap too long to trust the unwrap: re-anchored, nothing published
@@ -70,8 +68,7 @@ class EncoderDriver(ShellNode):
             msg = cv.joints_to_msg("joint_states", s.stamp_ns, position=(w.angle_l, w.angle_r),
                                    velocity=(w.rate_l, w.rate_r))
         except ValueError as e:
-            self.count("device_encoders.rejected")
-            self.last_error = str(e)
+            self.reject("device_encoders.rejected", str(e))
             return
         self.pub.publish(msg)
         self.tick_diagnostics(s.stamp_ns)

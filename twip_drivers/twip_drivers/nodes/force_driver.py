@@ -34,8 +34,7 @@ class ForceDriver(ShellNode):
             ml = cv.force_to_msg("handrail_left", s.stamp_ns, f_l)
             mr = cv.force_to_msg("handrail_right", s.stamp_ns, f_r)
         except ValueError as e:
-            self.count("device_handrail.rejected")
-            self.last_error = str(e)
+            self.reject("device_handrail.rejected", str(e))
             return
         self.pub_l.publish(ml)
         self.pub_r.publish(mr)

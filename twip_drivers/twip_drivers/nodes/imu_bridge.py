@@ -74,8 +74,7 @@ class ImuBridge(BridgeNode):
                 q, w = imu_reading_to_device(r)
                 msg = cv.imu_to_msg(stamp, q, w, (0.0, 0.0, 0.0), key="device_imu")
             except (cv.ContractError, ValueError) as e:
-                self.count("device_imu.rejected")
-                self.last_error = str(e)
+                self.reject("device_imu.rejected", str(e))
             else:
                 self.pub.publish(msg)
                 self.count("device_imu.published")

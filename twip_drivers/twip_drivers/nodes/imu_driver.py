@@ -34,8 +34,7 @@ class ImuDriver(ShellNode):
             q, w = to_wire(si)
             msg = cv.imu_to_msg(s.stamp_ns, q, w, s.linear_acceleration)
         except ValueError as e:  # e.g. pitch near 90 deg: yaw rate undefined
-            self.count("device_imu.rejected")
-            self.last_error = str(e)
+            self.reject("device_imu.rejected", str(e))
             return
         self.pub.publish(msg)
         self.tick_diagnostics(s.stamp_ns)

@@ -133,8 +133,7 @@ class McuBridge(BridgeNode):
             hand = cv.joints_to_msg("device_handrail", stamp,
                                     effort=(float(r.fsr_left), float(r.fsr_right)))
         except cv.ContractError as e:
-            self.count("device_encoders.rejected")
-            self.last_error = str(e)
+            self.reject("device_encoders.rejected", str(e))
             return
         self.pub_enc.publish(enc)
         self.pub_hand.publish(hand)
@@ -146,9 +145,9 @@ class McuBridge(BridgeNode):
         stamp_ns, v_l, v_r = c
         now = self.now_ns() * NS
         if not self.watchdog.feed(now, (v_l, v_r), stamp_ns * NS):
-            self.count("motor_cmd.refused")
-            self.last_error = (f"motor command stamped {stamp_ns * NS:.6f} s refused by the "
-                               f"watchdog at {now:.6f} s (stale, out of order or non-finite)")
+            self.reject("motor_cmd.rejected",
+                        f"motor command stamped {stamp_ns * NS:.6f} s refused by the watchdog "
+                        f"at {now:.6f} s (stale, out of order or non-finite)")
             return
         self._send(*self.watchdog.output(now), stamp_ns // self.period_ns, True)
 
@@ -158,8 +157,7 @@ class McuBridge(BridgeNode):
                               sample=int(sample) & 0xFFFFFFFF, enable=enable,
                               passthrough=(ValueError,))
         except ValueError as e:  # beyond the protocol's +-32.767 V: refused, never clipped
-            self.count("motor_cmd.refused")
-            self.last_error = str(e)
+            self.reject("motor_cmd.rejected", str(e))
             return False
         self.count("motor_cmd.sent" if ok else "motor_cmd.not_sent")
         return ok
