@@ -230,6 +230,21 @@ def test_a_message_stamped_ahead_is_refused_and_skips_no_sample(op):
     assert "ahead of now" in op.diag["safety_supervisor"]["last_error"]
 
 
+def test_joint_states_the_cascade_refuses_do_not_count_as_fresh_encoders(op):
+    # the cascade refuses a wheel rate beyond the physical bound and runs without wheels; the
+    # supervisor checked only the positions and took it as a fresh encoder sample
+    cv = op.cv
+    op.run(1)
+    before = int(op.diag["safety_supervisor"]["joint_states.rejected"])  # the graph is shared
+    op.pubs["joint_states"].publish(cv.joints_to_msg("joint_states", op.k * T_NS,
+                                                     position=(0, 0), velocity=(1e3, 0)))
+    op.run(2)
+    op.wait(lambda: int(op.diag["safety_supervisor"]["joint_states.rejected"]) > before,
+            "the rejection on /diagnostics")
+    assert "velocity[0]=1000.0 outside [-200.0, 200.0]" in \
+        op.diag["safety_supervisor"]["last_error"]
+
+
 @pytest.mark.parametrize("arg,names", [
     # refused by the declared range (said in its own terms), before any core sees it
     ("safety.supervisor.fall_angle_deg:=95.0",

@@ -161,8 +161,10 @@ class SafetySupervisorNode(ShellNode):
         self.subscribe("imu", lambda m: fut("imu", cv.imu_from_msg(m)), lambda s: self._input(
             "imu", s.stamp_ns, (cv.quat_to_pitch_yaw(s.orientation)[0], s.angular_velocity[1])),
             check_age=False)
+        # the cascade's check (velocity required, physical bounds): a sample the cascade refuses
+        # (and runs without wheels) must not count as fresh encoders here
         self.subscribe("joint_states", lambda m: fut("joint_states", cv.joints_from_msg(
-            m, "joint_states", require=("position",))),
+            m, "joint_states", require=("position", "velocity"), limits=cv.WHEEL_JOINT_LIMITS)),
             lambda s: self._input("joint_states", s.stamp_ns, s.velocity), check_age=False)
         for side in ("left", "right"):
             key = f"handrail_{side}"
