@@ -83,3 +83,13 @@ def test_a_refused_reading_is_logged_with_its_reason_and_warns_in_diagnostics(dr
     assert len(line) == 1 and drv.last_error in line[0], err
     assert "4099" in drv.last_error, drv.last_error  # the offending count is named
     assert drv.diagnostics_level() == (DiagnosticStatus.WARN, drv.last_error)
+
+
+def test_use_sim_time_cannot_be_switched_on_a_running_node(drv):
+    # every ShellNode picks /clock or wall timers at start-up; rclpy would switch the clock
+    from rclpy.parameter import Parameter
+    same = drv.get_parameter("use_sim_time").value
+    r = drv.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, not same)])[0]
+    assert not r.successful and "read at start-up only" in r.reason, r.reason
+    assert drv.get_parameter("use_sim_time").value == same
+    assert drv.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, same)])[0].successful

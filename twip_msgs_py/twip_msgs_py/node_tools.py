@@ -133,8 +133,17 @@ def declare_params(node: Node, specs: Sequence[ParamSpec]) -> dict:
             raise ConfigError(f"{node.get_name()}: parameter {s.name!r}: {reason}")
         values[s.name] = float(v) if s.ptype is float else v
 
+    sim_time = node.get_parameter("use_sim_time").value if node.has_parameter(
+        "use_sim_time") else None
+
     def _on_set(params):
         for p in params:
+            if p.name == "use_sim_time" and sim_time is not None and p.value != sim_time:
+                # the nodes choose /clock or wall timers, and the simulation-only checks, at
+                # start-up: switching the clock under them would judge every input stale
+                return SetParametersResult(successful=False, reason=(
+                    f"use_sim_time: {p.value!r}: read at start-up only (now {sim_time!r}); "
+                    "restart the node with the new value"))
             s = by_name.get(p.name)
             if s is None:
                 continue
