@@ -131,6 +131,16 @@ def test_a_goal_stamped_far_ahead_is_refused_an_old_one_is_not():
         parse_goal(wall, now, 0.05)
 
 
+def test_a_goal_beyond_the_contract_s_bound_is_refused_naming_the_value():
+    far = cv.goal_to_msg(0, 1.0, 2.0, 0.5)
+    far.pose.position.x = 1e308  # finite, and the go-to planner would turn and drive to it
+    with pytest.raises(cv.ContractError, match=r"/goal_pose: position.x=1e\+308 outside "
+                                               r"\[-1000.0, 1000.0\]"):
+        cv.goal_from_msg(far)
+    with pytest.raises(cv.ContractError, match="position.y"):
+        cv.goal_to_msg(0, 1.0, -2e3, 0.0)
+
+
 def test_a_node_declares_only_the_common_parameters_it_names():
     import rclpy
 

@@ -286,10 +286,13 @@ def force_from_msg(msg: WrenchStamped, key: str, limit: float = FORCE_LIMIT, **k
 
 
 # --------------------------------------------------------------------------- poses, odometry
+GOAL_LIMIT_M = 1000.0  # sanity bound of a goal's x, y in odom (m): a walk-assist goal is near
+
+
 def goal_to_msg(stamp_ns: int, x: float, y: float, yaw: float, key: str = "goal") -> PoseStamped:
     m = _header(PoseStamped(), key, stamp_ns)
-    m.pose.position.x = _finite(key, "position.x", x)
-    m.pose.position.y = _finite(key, "position.y", y)
+    m.pose.position.x = _bounded(key, "position.x", x, GOAL_LIMIT_M)
+    m.pose.position.y = _bounded(key, "position.y", y, GOAL_LIMIT_M)
     qx, qy, qz, qw = pitch_yaw_to_quat(0.0, _finite(key, "yaw", yaw))
     m.pose.orientation.z, m.pose.orientation.w = qz, qw
     return m
@@ -301,8 +304,8 @@ def goal_from_msg(msg: PoseStamped, key: str = "goal", **kw) -> tuple:
     p, o = msg.pose.position, msg.pose.orientation
     q = _vec(key, "orientation", (o.x, o.y, o.z, o.w), 4)
     _check_quat(key, q)
-    return (ns, _finite(key, "position.x", p.x), _finite(key, "position.y", p.y),
-            quat_to_pitch_yaw(q)[1])
+    return (ns, _bounded(key, "position.x", p.x, GOAL_LIMIT_M),
+            _bounded(key, "position.y", p.y, GOAL_LIMIT_M), quat_to_pitch_yaw(q)[1])
 
 
 @dataclasses.dataclass(frozen=True)
