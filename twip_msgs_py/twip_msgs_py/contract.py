@@ -81,10 +81,14 @@ _TOPICS = [
     # --- the user's hands in simulation ---------------------------------------------------
     Topic("hands_left", "/sim/hands/left", "geometry_msgs/msg/WrenchStamped", COMMAND,
           FRAME_HANDRAIL_LEFT, "force.x = push on the left grip, N (forward positive)", None,
-          "teleop / scenario", "Force the user applies to the left grip (simulation input)."),
+          "teleop / ros2 topic pub", "Force the user applies to the left grip (simulation input; "
+          "read by plant_sim in the interactive scenario only: scripted scenarios apply their "
+          "forces inside plant_sim)."),
     Topic("hands_right", "/sim/hands/right", "geometry_msgs/msg/WrenchStamped", COMMAND,
           FRAME_HANDRAIL_RIGHT, "force.x = push on the right grip, N (forward positive)", None,
-          "teleop / scenario", "Force the user applies to the right grip (simulation input)."),
+          "teleop / ros2 topic pub", "Force the user applies to the right grip (simulation input; "
+          "read by plant_sim in the interactive scenario only: scripted scenarios apply their "
+          "forces inside plant_sim)."),
     Topic("ground_truth", "/sim/ground_truth", "nav_msgs/msg/Odometry", SENSOR, FRAME_ODOM,
           "pose: position m, orientation (pitch, yaw); twist: m/s, rad/s", CONTROL_RATE_HZ,
           "plant_sim", "True plant state, for analysis only (never fed to a controller)."),
