@@ -48,5 +48,10 @@ if (( check )); then
     fi
     exit 0
 fi
+if ! "$pick" -c 'import ensurepip, venv' 2>/dev/null; then
+    echo "tools/make_venv.sh: $pick cannot make a venv (no ensurepip): on Debian/Ubuntu" \
+        "install python3-venv (apt install python3-venv), or set BASE_PYTHON=/path/to/python3" >&2
+    exit 1
+fi
 echo "creating $venv from $pick (Python $(version "$pick"))"
 "$pick" -m venv "$venv"
