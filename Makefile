@@ -9,7 +9,7 @@ export MPLBACKEND ?= Agg
 # One BLAS thread: the threads of a bigger pool only spin after each call (docs/running.md).
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: setup install demo test bench design clean
+.PHONY: setup install demo test bench clean
 setup: $(VENV)/.deps-installed install
 	@tools/make_venv.sh --check $(VENV)
 
