@@ -410,7 +410,19 @@ class ShellNode(Node):
         def _tick():
             self.note_running()
             callback()
-        return self.create_timer(tick, _tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        return self.guarded_timer(tick, _tick, Clock(clock_type=ClockType.STEADY_TIME))
+
+    def guarded_timer(self, period_s: float, callback: Callable, clock=None):
+        """``create_timer`` whose callback cannot end the node: an exception is counted as
+        ``timer.handler_errors`` (/diagnostics ERROR, the first traceback logged), as a failing
+        subscription handler is, and the next tick runs. Unguarded, it would leave the
+        executor's spin and end the process: for the mixer, the motors to the bridge's 0 V."""
+        def _guarded():
+            try:
+                callback()
+            except Exception as e:  # noqa: BLE001  one bad tick must not end the node
+                self._handler_error("timer", e, where=getattr(callback, "__name__", "timer"))
+        return self.create_timer(period_s, _guarded, clock=clock)
 
     def note_running(self) -> float:
         """Called by every callback of the node (subscriptions, timeout ticks); returns the wall
@@ -472,17 +484,20 @@ class ShellNode(Node):
             self._subs[key] = sub
         return sub
 
-    def _handler_error(self, key: str, e: Exception) -> None:
+    def _handler_error(self, key: str, e: Exception, where: Optional[str] = None) -> None:
         """A message that passed its checks but failed in the node's handler (e.g. a value
-        that overflows downstream): counted as ``KEY.handler_errors``, /diagnostics ERROR, the
-        first one per topic logged with its traceback; the node keeps running."""
+        that overflows downstream), or a timer tick that failed (``where``: its callback):
+        counted as ``KEY.handler_errors``, /diagnostics ERROR, the first one per key logged
+        with its traceback; the node keeps running."""
         name = f"{key}.handler_errors"
         first = name not in self.counts
         self.count(name)
-        self.last_error = f"{contract.topic(key).name}: {type(e).__name__}: {e}"
+        src = contract.topic(key).name if where is None else where
+        self.last_error = f"{src}: {type(e).__name__}: {e}"
         if first:
-            self.get_logger().error(f"handling a message failed (counted in {name}; the node "
-                                    f"keeps running):\n{traceback.format_exc()}")
+            what = "handling a message" if where is None else f"the timer tick {where}"
+            self.get_logger().error(f"{what} failed (counted in {name}; the node keeps "
+                                    f"running):\n{traceback.format_exc()}")
         else:
             self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
 

@@ -139,7 +139,7 @@ class Mixer(ShellNode):
                 self._arm_cli = self.create_client(Trigger, f"/{SUPERVISOR}/arm")
                 self._arm_state = "waiting"
         from rclpy.clock import Clock, ClockType
-        self.create_timer(0.01, self._on_wall_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.guarded_timer(0.01, self._on_wall_tick, Clock(clock_type=ClockType.STEADY_TIME))
 
     # ------------------------------------------------------------------ readiness / arming
     def ready(self) -> bool:
