@@ -226,3 +226,132 @@ def test_a_reader_stopped_by_sigterm_leaves_no_recovered_copy(complete_bag, tmp_
             proc.kill()
     assert proc.returncode == 130, err
     assert list(tmp.iterdir()) == [], list(tmp.iterdir())
+
+
+def _chunk_offsets(path) -> list:
+    """(offset, length) of every chunk record of an MCAP, walking its records."""
+    import struct
+    data = path.read_bytes()
+    pos, out = 8, []
+    while pos + 9 <= len(data):
+        op, (length,) = data[pos], struct.unpack_from("<Q", data, pos + 1)
+        if op == 0x06:  # Chunk
+            out.append((pos, 9 + length))
+        if op in (0x0F, 0x02):  # DataEnd, Footer
+            break
+        pos += 9 + length
+    return out
+
+
+def test_a_damaged_chunk_is_skipped_the_chunks_after_it_kept_and_the_original_too(
+        complete_bag, tmp_path):
+    # the reviewer's case: one flipped bit in a chunk made reindex drop every chunk after it
+    # and replace the only copy (exit 0)
+    full = _file_order(complete_bag)
+    work = tmp_path / "flip"
+    shutil.copytree(complete_bag, work)
+    path = reindex.mcap_path(work)
+    chunks = _chunk_offsets(path)
+    assert len(chunks) >= 4, chunks
+    off, length = chunks[len(chunks) // 2]
+    data = bytearray(path.read_bytes())
+    data[off + length - 5] ^= 0x10  # inside the chunk's records: its CRC no longer matches
+    path.write_bytes(bytes(data))
+    rep = reindex.reindex(work, force=True)
+    assert [o for o, _ in rep.skipped] == [off] and rep.skipped[0][1] == length
+    kept = work / (path.name + ".orig")
+    assert rep.kept == [kept] and kept.read_bytes() == bytes(data)  # nothing is lost
+    assert f"skipped 1 damaged records ({length} bytes, the first at byte {off})" in \
+        rep.summary() and f"the original is kept as {kept}" in rep.summary()
+    got = _file_order(work)
+    assert 0 < len(got) < len(full) and got[-1] == full[-1]  # the chunks after it are there
+    it = iter(full)
+    assert all(m in it for m in got)  # the messages of the other chunks, in order
+    with Reader(work) as rr:
+        assert sum(1 for _ in rr.messages()) == len(got)
+
+
+def test_an_unreadable_metadata_yaml_is_kept_before_a_new_one_is_written(complete_bag, tmp_path):
+    work = tmp_path / "meta"
+    shutil.copytree(complete_bag, work)
+    path = reindex.mcap_path(work)
+    with open(path, "r+b") as f:
+        f.truncate(int(path.stat().st_size * 0.5))  # a torn tail only: no copy of the .mcap
+    with open(work / "metadata.yaml", "ab") as f:
+        f.write(b"# \xff\n")  # not UTF-8: it held the recorder's run info (custom_data)
+    old = (work / "metadata.yaml").read_bytes()
+    rep = reindex.reindex(work)
+    assert rep.kept == [work / "metadata.yaml.orig"] and rep.skipped == []
+    assert (work / "metadata.yaml.orig").read_bytes() == old
+    assert yaml.safe_load((work / "metadata.yaml").read_text())
+    assert not list(work.glob("*.mcap.orig"))  # a torn tail is all it left out
+
+
+def test_reindex_of_the_mcap_file_refreshes_its_folder_s_metadata(complete_bag, tmp_path):
+    work = tmp_path / "file"
+    shutil.copytree(complete_bag, work)
+    path = reindex.mcap_path(work)
+    with open(path, "r+b") as f:
+        f.truncate(int(path.stat().st_size * 0.4))
+    rep = reindex.reindex(path)  # the file, not the folder
+    assert _count(work) == rep.messages == len(_file_order(work)) > 0
+
+
+@pytest.mark.parametrize("info, words", [
+    ("hello", "rosbag2_bagfile_information: expected a mapping, got 'hello'"),
+    ("{relative_file_paths: null}", "relative_file_paths: expected a list of file names"),
+    ("{relative_file_paths: [5]}", "relative_file_paths: expected a list of file names, got [5]"),
+    ("{relative_file_paths: [bag_0.mcap], custom_data: [1, 2]}",
+     "custom_data: expected a mapping, got [1, 2]"),
+    ("{relative_file_paths: [bag_0.mcap], topics_with_message_count: [{message_count: 3}]}",
+     "topics_with_message_count[0]: expected topic_metadata with a name and a type"),
+])
+def test_a_metadata_yaml_of_the_wrong_shape_is_named(tmp_path, info, words):
+    from twip_bringup.bag import metadata as md
+    (tmp_path / "metadata.yaml").write_text(f"rosbag2_bagfile_information: {info}\n")
+    with pytest.raises(ValueError) as e:
+        md.read(tmp_path)
+    assert str(e.value).startswith(f"{tmp_path / 'metadata.yaml'}: {words}"), e.value
+
+
+def test_the_tools_take_a_bag_whose_metadata_yaml_has_the_wrong_shape(complete_bag, tmp_path):
+    # were tracebacks (TypeError, AttributeError) in bag info, reindex and analyze
+    work = tmp_path / "shape"
+    shutil.copytree(complete_bag, work)
+    path = reindex.mcap_path(work)
+    with open(path, "r+b") as f:
+        f.truncate(int(path.stat().st_size * 0.5))
+    bad = "rosbag2_bagfile_information: {relative_file_paths: [bag_0.mcap], custom_data: [1]}\n"
+    (work / "metadata.yaml").write_text(bad)
+    for argv in (["bag", "info", work], ["analyze", work, "--source", "truth"]):
+        out = subprocess.run([PY, "-m", "twip_bringup.cli", *map(str, argv)],
+                             capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0 and "Traceback" not in out.stderr, (argv, out.stderr)
+    out = subprocess.run([PY, "-m", "twip_bringup.cli", "bag", "reindex", str(work)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "Traceback" not in out.stderr, out.stderr
+    assert f"the original is kept as {work / 'metadata.yaml.orig'}" in out.stdout
+    assert (work / "metadata.yaml.orig").read_text() == bad
+    assert reindex.is_complete(path) and not list(work.glob("*.reindex"))
+    assert _count(work) == len(_file_order(work)) > 0
+
+
+def test_a_complete_mcap_without_a_summary_is_read_and_reindexed(complete_bag, tmp_path):
+    # the format allows a footer with summary_start 0; get_summary() is then None (a traceback
+    # in bag info, analyze and reindex before)
+    work = tmp_path / "nosummary"
+    shutil.copytree(complete_bag, work)
+    path = reindex.mcap_path(work)
+    data = bytearray(path.read_bytes())
+    footer = len(data) - 8 - 29  # magic, footer record (opcode, length, 8 + 8 + 4)
+    assert data[footer] == 0x02
+    data[footer + 9:footer + 17] = bytes(8)  # summary_start = 0: "no summary section"
+    path.write_bytes(bytes(data))
+    assert reindex.has_footer(path) and not reindex.is_complete(path)
+    out = subprocess.run([PY, "-m", "twip_bringup.cli", "bag", "info", str(work)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and f"twip: {work}: no summary section: reading a recovered " \
+        "copy" in out.stderr, out.stderr
+    rep = reindex.reindex(work)
+    assert rep.messages == len(_file_order(complete_bag)) and rep.kept == []
+    assert reindex.is_complete(path) and _file_order(work) == _file_order(complete_bag)

@@ -27,13 +27,13 @@ def run(args) -> int:
         for b in args.bag:
             try:
                 print(reindex.reindex(b, force=args.force).summary())
-            except (FileNotFoundError, ValueError) as e:
+            except (OSError, ValueError) as e:  # said, and the next bag is still done
                 print(f"twip bag reindex: {e}", file=sys.stderr)
                 rc = 1
         return rc
     try:
         r = reader.BagReader(args.bag)
-    except (FileNotFoundError, ValueError) as e:
+    except (OSError, ValueError) as e:
         print(f"twip bag info: {e}", file=sys.stderr)
         return 1
     dur = (r.end_ns - r.start_ns) / 1e9 if r.message_count else 0.0

@@ -119,13 +119,35 @@ def write_atomic(path: pathlib.Path, text: str) -> None:
 
 
 def read(bag_dir: pathlib.Path) -> dict:
-    """The ``rosbag2_bagfile_information`` of a bag folder (ValueError names a broken file)."""
+    """The ``rosbag2_bagfile_information`` of a bag folder (ValueError names a broken file and
+    the key): the keys the tools read are checked for their shape here, once."""
     f = pathlib.Path(bag_dir) / "metadata.yaml"
     try:
         data = yaml.safe_load(f.read_text())
-        return data["rosbag2_bagfile_information"]
-    except (yaml.YAMLError, KeyError, TypeError) as e:
+        info = data["rosbag2_bagfile_information"]
+    except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as e:
         raise ValueError(f"{f}: not a rosbag2 metadata file ({e})") from None
+    if not isinstance(info, dict):
+        raise ValueError(f"{f}: rosbag2_bagfile_information: expected a mapping, got "
+                         f"{info!r:.60}")
+    names = info.get("relative_file_paths")
+    if "relative_file_paths" in info and not (
+            isinstance(names, list) and all(isinstance(n, str) for n in names)):
+        raise ValueError(f"{f}: relative_file_paths: expected a list of file names, got "
+                         f"{names!r:.60}")
+    custom = info.get("custom_data")
+    if custom is not None and not isinstance(custom, dict):
+        raise ValueError(f"{f}: custom_data: expected a mapping, got {custom!r:.60}")
+    topics = info.get("topics_with_message_count")
+    if topics is not None and not isinstance(topics, list):
+        raise ValueError(f"{f}: topics_with_message_count: expected a list, got {topics!r:.60}")
+    for i, t in enumerate(topics or []):
+        tm = t.get("topic_metadata") if isinstance(t, dict) else None
+        if not (isinstance(tm, dict) and isinstance(tm.get("name"), str)
+                and isinstance(tm.get("type"), str)):
+            raise ValueError(f"{f}: topics_with_message_count[{i}]: expected topic_metadata "
+                             f"with a name and a type, got {t!r:.60}")
+    return info
 
 
 # the recorder's loss counts in custom_data (twip_bringup.nodes.recorder._update_custom_data)

@@ -62,7 +62,9 @@ class BagReader:
                 note = f"{self.bag} is being recorded: reading a snapshot ({self.report.messages}" \
                        f" messages synced so far)"
             else:
-                note = (f"{self.bag}: no footer (recorder killed?): reading a recovered copy "
+                why = "no summary section" if rx.has_footer(self.source) else \
+                    "no footer (recorder killed?)"
+                note = (f"{self.bag}: {why}: reading a recovered copy "
                         f"({self.report.messages} messages on {len(self.report.topics)} topics; "
                         f"{self.report.bytes_dropped} trailing bytes left out); the bag is not "
                         f"modified: `twip bag reindex {self.bag}` repairs it in place")

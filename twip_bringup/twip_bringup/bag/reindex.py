@@ -8,6 +8,12 @@ MCAP with the same schemas, channels, messages, attachments and metadata records
 ``rosbag2`` metadata record, summary and footer. Topics listed in metadata.yaml that never got a
 chunk are re-registered from it (with zero messages). The new file replaces the old one only
 once it is complete and fsynced (rename), so recovery itself cannot make things worse.
+
+A damaged record inside the file (a chunk whose CRC fails, whose length is still whole) is
+skipped and the scan goes on, so the chunks after it are kept. When anything but a torn tail or
+zero fill is left out (a skipped record, or bytes after the point the scan had to stop), the
+original file is kept beside the new one as ``<name>.orig``: nothing is lost. A metadata.yaml
+that cannot be read is kept as ``metadata.yaml.orig`` before a new one is written.
 """
 from __future__ import annotations
 
@@ -42,12 +48,21 @@ class ReindexReport:
     messages: int
     bytes_dropped: int
     topics: dict  # name -> message count
+    skipped: list = dataclasses.field(default_factory=list)  # (offset, bytes) of damaged records
+    kept: list = dataclasses.field(default_factory=list)  # originals kept beside (*.orig)
 
     def summary(self) -> str:
         if self.was_complete:
             return f"{self.path}: complete, {self.messages} messages, nothing to do"
-        return (f"{self.path}: recovered {self.messages} messages on {len(self.topics)} "
+        text = (f"{self.path}: recovered {self.messages} messages on {len(self.topics)} "
                 f"topics; dropped {self.bytes_dropped} trailing bytes")
+        if self.skipped:
+            text += (f"; skipped {len(self.skipped)} damaged records "
+                     f"({sum(n for _, n in self.skipped)} bytes, the first at byte "
+                     f"{self.skipped[0][0]})")
+        for k in self.kept:
+            text += f"; the original is kept as {k}"
+        return text
 
 
 class BagInUse(ValueError):
@@ -86,34 +101,73 @@ def mcap_path(bag) -> pathlib.Path:
         raise FileNotFoundError(f"no bag at {p}")
     try:
         names = md.read(p)["relative_file_paths"]
-        cands = [p / pathlib.PurePath(n).name for n in names]
     except (FileNotFoundError, ValueError, KeyError):
-        cands = sorted(p.glob("*.mcap"))
-    cands = [c for c in cands if c.is_file()]
+        names = None
+    if names is not None:
+        listed = [p / pathlib.PurePath(n).name for n in names]
+        cands = [c for c in listed if c.is_file()]
+        if len(cands) != 1:
+            there = sorted(c.name for c in p.glob("*.mcap"))
+            raise FileNotFoundError(
+                f"bag folder {p}: its metadata.yaml lists {[c.name for c in listed]}, "
+                f"{len(cands)} of them there (the folder holds {there}); one .mcap file "
+                "expected")
+        return cands[0]
+    cands = sorted(c for c in p.glob("*.mcap") if c.is_file())
     if len(cands) != 1:
         raise FileNotFoundError(f"bag folder {p}: expected one .mcap file, found "
                                 f"{[c.name for c in cands]}")
     return cands[0]
 
 
-def is_complete(path) -> bool:
-    """True when the MCAP ends with a footer record and the closing magic."""
+def bag_folder(bag, path: pathlib.Path) -> Optional[pathlib.Path]:
+    """The folder whose metadata.yaml describes ``path``: ``bag`` itself when it is a folder, or
+    the file's own folder when its metadata.yaml lists the file (``reindex bag/bag_0.mcap``)."""
+    b = pathlib.Path(bag)
+    if b.is_dir():
+        return path.parent
+    try:
+        names = md.read(path.parent)["relative_file_paths"]
+    except (FileNotFoundError, ValueError, KeyError):
+        return None
+    return path.parent if path.name in {pathlib.PurePath(n).name for n in names} else None
+
+
+def _footer(path) -> Optional[int]:
+    """The footer's summary_start when the MCAP ends with a footer and the closing magic."""
     path = pathlib.Path(path)
     size = path.stat().st_size
     if size < 2 * len(MAGIC) + _FOOTER_LEN:
-        return False
+        return None
     with open(path, "rb") as f:
         f.seek(size - len(MAGIC) - _FOOTER_LEN)
         tail = f.read()
-    return tail[-8:] == MAGIC and tail[0] == Opcode.FOOTER and \
-        struct.unpack("<Q", tail[1:9])[0] == 20
+    if tail[-8:] == MAGIC and tail[0] == Opcode.FOOTER and \
+            struct.unpack("<Q", tail[1:9])[0] == 20:
+        return struct.unpack("<Q", tail[9:17])[0]
+    return None
+
+
+def has_footer(path) -> bool:
+    """True when the MCAP ends with a footer record and the closing magic."""
+    return _footer(path) is not None
+
+
+def is_complete(path) -> bool:
+    """True when the MCAP has a footer and a summary section. A footer with summary_start 0 (no
+    summary, which the format allows) counts as not complete: the readers need the summary,
+    and reindex rebuilds it."""
+    return bool(_footer(path))
 
 
 def _scan(data: bytes, path=""):
-    """The intact records of the data section, in file order, and the offset where they end."""
+    """The intact records of the data section, in file order, the offset where the scan ended,
+    the (offset, length) of the damaged records it skipped, and whether what follows the end
+    is only a torn record or zero fill (so leaving it out loses nothing)."""
     if not data.startswith(MAGIC):
         raise ValueError(f"{path}: not an MCAP file (magic {data[:8]!r})")
-    pos, out = len(MAGIC), []
+    pos, out, skipped = len(MAGIC), [], []
+    torn_or_end = True
     while pos + 9 <= len(data):
         op = data[pos]
         (length,) = struct.unpack_from("<Q", data, pos + 1)
@@ -139,20 +193,36 @@ def _scan(data: bytes, path=""):
             elif op in (Opcode.MESSAGE_INDEX, Opcode.CHUNK_INDEX, Opcode.ATTACHMENT_INDEX,
                         Opcode.METADATA_INDEX, Opcode.STATISTICS, Opcode.SUMMARY_OFFSET):
                 pass  # indexes are rebuilt
-            else:
-                break  # zero fill or garbage after a crash: the intact part ends here
-        except Exception:  # a torn or corrupt record (CRC mismatch, short read)
-            break
+            else:  # zero fill or garbage after a crash: the intact part ends here
+                torn_or_end = not any(data[pos:])
+                break
+        except Exception:  # a whole record that is corrupt (CRC mismatch): skip it, go on
+            skipped.append((pos, end - pos))
         pos = end
-    return out, pos
+    return out, pos, skipped, torn_or_end
+
+
+def _keep_original(path: pathlib.Path) -> pathlib.Path:
+    """Move ``path`` aside as ``<name>.orig`` (``.orig.1``, ... if taken); returns the name."""
+    keep = path.with_name(path.name + ".orig")
+    i = 0
+    while keep.exists():
+        i += 1
+        keep = path.with_name(f"{path.name}.orig.{i}")
+    os.replace(path, keep)
+    return keep
 
 
 def reindex(bag, force: bool = False) -> ReindexReport:
     """Make the bag's MCAP complete (no-op when it already is, unless ``force``).
 
-    Raises BagInUse while a recorder is still writing it.
+    Raises BagInUse while a recorder is still writing it, PermissionError (named) when the
+    bag's folder cannot be written.
     """
     path = mcap_path(bag)
+    if not os.access(path.parent, os.W_OK):
+        raise PermissionError(f"{path.parent}: folder not writable; reindex writes the new "
+                              "file beside the old one")
     with exclusive(path):
         return _reindex(bag, path, force)
 
@@ -171,7 +241,7 @@ def recover_into(bag, out_dir) -> ReindexReport:
 def _reindex(bag, path: pathlib.Path, force: bool,
              dest: Optional[pathlib.Path] = None) -> ReindexReport:
     """Rewrite ``path`` in place, or into ``dest`` (then ``path`` is only read)."""
-    bag_dir = path.parent if pathlib.Path(bag).is_dir() else None
+    bag_dir = bag_folder(bag, path)
     out = dest or path
     if is_complete(path) and not force:
         from mcap.reader import make_reader
@@ -180,15 +250,37 @@ def _reindex(bag, path: pathlib.Path, force: bool,
         return ReindexReport(path, True, stats.message_count if stats else 0, 0, {})
 
     data = path.read_bytes()
-    records, end = _scan(data, path)
+    records, end, skipped, torn_or_end = _scan(data, path)
     old_meta: Optional[dict] = None
+    meta_unreadable = False
     if bag_dir is not None:
         try:
             old_meta = md.read(bag_dir)
-        except (FileNotFoundError, ValueError):
+        except FileNotFoundError:
             old_meta = None
+        except ValueError:  # kept as metadata.yaml.orig below: its custom_data is not lost
+            old_meta, meta_unreadable = None, True
 
     tmp = out.with_name(out.name + ".reindex")
+    try:
+        report = _write(records, path, out, tmp, old_meta, len(data) - end, skipped)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    if dest is None and (skipped or not torn_or_end):
+        report.kept.append(_keep_original(path))  # left out more than a torn tail: keep it
+    os.replace(tmp, out)
+    if bag_dir is not None:
+        dest_meta = out.parent / "metadata.yaml"
+        if meta_unreadable and dest is None:
+            report.kept.append(_keep_original(dest_meta))
+        md.write_atomic(dest_meta, report.meta_text)
+    return report
+
+
+def _write(records, path, out, tmp, old_meta, bytes_dropped, skipped) -> ReindexReport:
+    """Write the recovered MCAP into ``tmp`` (fsynced); the report carries metadata.yaml's
+    new text (``meta_text``)."""
     f = open(tmp, "wb")
     w = Writer(f, compression=CompressionType.NONE)
     header = next((r for r in records if isinstance(r, Header)), None)
@@ -200,7 +292,7 @@ def _reindex(bag, path: pathlib.Path, force: bool,
     custom = None
     if old_meta:
         custom = old_meta.get("custom_data")
-        for t in old_meta.get("topics_with_message_count", []):
+        for t in old_meta.get("topics_with_message_count") or []:
             tm = t["topic_metadata"]
             qos_from_meta[tm["name"]] = (tm["type"], tm.get("offered_qos_profiles") or [],
                                           tm.get("type_description_hash", ""))
@@ -213,7 +305,11 @@ def _reindex(bag, path: pathlib.Path, force: bool,
         elif isinstance(r, Channel) and r.id not in channel_ids:
             channel_ids[r.id] = w.register_channel(r.topic, r.message_encoding,
                                                    schema_ids.get(r.schema_id, 0), r.metadata)
-            qos = yaml.safe_load(r.metadata.get("offered_qos_profiles", "")) or []
+            try:
+                qos = yaml.safe_load(r.metadata.get("offered_qos_profiles", "")) or []
+            except yaml.YAMLError as e:
+                raise ValueError(f"{path}: channel {r.topic}: its offered_qos_profiles is "
+                                 f"not YAML ({str(e).splitlines()[0]})") from None
             topics[r.topic] = md.TopicInfo(r.topic, schema_names.get(r.schema_id, ""), qos,
                                            r.metadata.get("topic_type_hash", ""))
             channel_topic[r.id] = r.topic
@@ -245,15 +341,13 @@ def _reindex(bag, path: pathlib.Path, force: bool,
                                                "topic_type_hash": thash})
         topics[name] = md.TopicInfo(name, typ, qos, thash)
     meta = md.bag_metadata(list(topics.values()), path.name, start, stop, custom)
-    meta_text = md.dump(meta)
     w.add_metadata("rosbag2", {"serialized_metadata": md.serialized(meta),
                                "ROS_DISTRO": md.ROS_DISTRO})
     w.finish()
     f.flush()
     os.fsync(f.fileno())
     f.close()
-    os.replace(tmp, out)
-    if bag_dir is not None:
-        md.write_atomic(out.parent / "metadata.yaml", meta_text)
-    return ReindexReport(out, False, n, len(data) - end,
-                         {k: v.message_count for k, v in topics.items()})
+    report = ReindexReport(out, False, n, bytes_dropped,
+                           {k: v.message_count for k, v in topics.items()}, list(skipped))
+    report.meta_text = md.dump(meta)
+    return report
