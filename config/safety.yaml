@@ -38,7 +38,9 @@ safety_supervisor:
         yaw_rate_max: 1.0472       # rad/s (60 deg/s: the go-to planner's max_turn_rate_dps; the
                                    # walk mode turns at most 30; the supervisor refuses limits
                                    # below the intent's, both modes)
-        yaw_accel_max: 1.5         # rad/s^2
+        yaw_accel_max: 3.1416      # rad/s^2 (180 deg/s^2: the go-to planner's turn slew,
+                                   # max_turn_accel_dps2; the walk mode's is 86; the
+                                   # supervisor refuses slews below the intent's)
 # The mixer's side of the safety chain (twip_control/nodes/mixer.py; docs/safety.md): defaults
 # of its parameters (a --params-file value overrides them). `twip launch` scenarios set
 # auto_arm: true (the offline simulator starts balancing); on the robot keep it false.

@@ -107,7 +107,7 @@ def test_supervisor_walk_limits_must_cover_the_intents():
     from twip_control.safety.stage import check_walk_limits_cover_intent
     intent = load_control_config()["handrail_intent"]["intent"]
     ok = dict(v_max_forward=0.5, v_max_backward=0.2, accel_max=0.5, decel_max=0.8,
-              yaw_rate_max=1.0472, yaw_accel_max=1.5)
+              yaw_rate_max=1.0472, yaw_accel_max=3.1416)
     check_walk_limits_cover_intent(WalkLimitParams(**ok), intent)  # the shipped values
     with pytest.raises(ParamError, match="v_max_forward=0.4 .*walk_speed_limit_mps"):
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "v_max_forward": 0.4}), intent)
@@ -122,6 +122,46 @@ def test_supervisor_walk_limits_must_cover_the_intents():
     assert intent["walk_decel_mps2"] == 0.8  # config/control.yaml
     with pytest.raises(ParamError, match=r"decel_max=0.5 .*walk_decel_mps2 \(0.8 in SI"):
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "decel_max": 0.5}), intent)
+    # the slews: a limiter slower than the command lags it (the go-to planner turns at up to
+    # 180 deg/s^2; 1.5 rad/s^2 was shipped), and a stop starts from that lagging copy
+    with pytest.raises(ParamError, match=r"yaw_accel_max=1.5 .*turn_accel_dps2 \(1.50098"):
+        check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "yaw_accel_max": 1.5}), intent)
+    with pytest.raises(ParamError, match=r"yaw_accel_max=2.0 .*goto.max_turn_accel_dps2"):
+        check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "yaw_accel_max": 2.0}), intent)
+    with pytest.raises(ParamError, match=r"yaw_accel_max=1.0 .*turn_accel_dps2"):
+        check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "yaw_accel_max": 1.0}), intent)
+    with pytest.raises(ParamError, match=r"accel_max=0.3 .*walk_accel_mps2"):
+        check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "accel_max": 0.3}), intent)
     # equal limits are enough; only a tighter supervisor limit is refused
     check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "decel_max": 0.8}), intent)
     check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "decel_max": 1.2}), intent)
+
+
+def test_with_the_shipped_limits_the_limiter_follows_a_go_to_turn_exactly():
+    """A go-to turn (the intent core's own planner, config/control.yaml) through the shipped
+    config/safety.yaml: the limiter's copy, from which an e-stop ramps down, is the command
+    itself. With yaw_accel_max 1.5 rad/s^2 it lagged the planner's 180 deg/s^2 turn by up to
+    33 deg/s, and an e-stop then stepped the yaw-rate command (54 -> 21.5 deg/s)."""
+    from collections import namedtuple
+
+    from twip_control.cores.config import load_control_config
+    from twip_control.cores.intent import IntentCore
+    from twip_control.nodes.supervisor import safety_config
+    stage = SafetyStage.from_params(safety_config()["safety"], control_period=T)
+    intent = IntentCore.from_params(load_control_config()["handrail_intent"]["intent"], dt=T)
+    Pose = namedtuple("Pose", "x y yaw")
+    x, yaw, gaps, rates = 0.5, 0.0, [], []
+    for k in range(200):
+        if k == 10:  # balancing by now: a goal behind the robot, a turn at the full slew
+            assert stage.supervisor.state is State.BALANCING
+            intent.set_goal(-2.0, 0.0, 0.0)
+        cmd = intent.step(0.0, 0.0, Pose(x, 0.0, yaw))
+        d = stage.step(k * T, 0.0, k * T, k * T, k * T, 0.0, 0.0, cmd.v_ff, cmd.yaw_rate_ff,
+                       arm_request=(k == 0))
+        if d.out.motors_enabled:
+            gaps.append(abs(d.yaw_rate_ff - cmd.yaw_rate_ff))
+            rates.append(abs(cmd.yaw_rate_ff))
+        yaw += cmd.yaw_rate_ff * T
+        x += cmd.v_ff * T * math.cos(yaw)
+    assert max(rates) > math.radians(50)  # it did turn at the planner's rate
+    assert max(gaps) < 1e-9, math.degrees(max(gaps))

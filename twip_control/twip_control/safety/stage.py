@@ -101,12 +101,24 @@ def check_walk_limits_cover_intent(limits: WalkLimitParams, intent: Mapping[str,
               math.radians(float(intent["max_turn_rate_dps"]))),
              ("decel_max", limits.decel_max, "walk_decel_mps2",
               float(intent["walk_decel_mps2"])),
+             # the slews too: a limiter slower than the command lags it, and a stop then
+             # starts from the lagging copy (a go-to turn's rate jumped, even upwards)
+             ("accel_max", limits.accel_max, "walk_accel_mps2",
+              float(intent["walk_accel_mps2"])),
+             ("yaw_accel_max", limits.yaw_accel_max, "turn_accel_dps2",
+              math.radians(float(intent["turn_accel_dps2"]))),
              # go-to mode: its commands are followed in balancing/holding too (a stop ramps
              # down from the limiter's copy of them, which its limits must not clip)
              ("v_max_forward", limits.v_max_forward, "goto.max_speed_mps",
               float(intent["goto"]["max_speed_mps"])),
              ("yaw_rate_max", limits.yaw_rate_max, "goto.max_turn_rate_dps",
-              math.radians(float(intent["goto"]["max_turn_rate_dps"]))))
+              math.radians(float(intent["goto"]["max_turn_rate_dps"]))),
+             ("accel_max", limits.accel_max, "goto.max_accel_mps2",
+              float(intent["goto"]["max_accel_mps2"])),
+             ("decel_max", limits.decel_max, "goto.max_accel_mps2",
+              float(intent["goto"]["max_accel_mps2"])),
+             ("yaw_accel_max", limits.yaw_accel_max, "goto.max_turn_accel_dps2",
+              math.radians(float(intent["goto"]["max_turn_accel_dps2"]))))
     for mine, v, theirs, w in pairs:
         if v < w * (1.0 - 1e-9):
             raise ParamError(f"safety.walk_limits.{mine}={v!r} is below the intent's "
