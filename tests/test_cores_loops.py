@@ -505,12 +505,12 @@ def test_intent_refuses_non_finite_grip_forces_whatever_their_order():
         CC.build_intent(cfg).step(np.array([3.0, 3.0]), np.array([3.0, math.nan]))
 
 
-def _stop_ramp_p_ref(wheels: bool):
+def _stop_ramp_p_ref(wheels: bool, hands_off: bool = False, cas=None):
     """p_ref of a cascade through a walk at 0.4 m/s, then the supervisor's stop ramp
-    (walker_release False) to v_ff = 0 and 20 samples more, the robot still rolling at 0.4 m/s:
-    with its wheels measured, or carried on by the pitch (stale encoders). Returns p_ref at the
-    sample v_ff reached 0 and at the end."""
-    cas = CC.build_cascade(CC.load_control_config())
+    (walker_release False, or True with ``hands_off``) to v_ff = 0 and 20 samples more, the
+    robot still rolling at 0.4 m/s: with its wheels measured, or carried on by the pitch (stale
+    encoders). Returns p_ref at the sample v_ff reached 0 and at the end."""
+    cas = cas or CC.build_cascade(CC.load_control_config())
     r, dt, v = 0.1524, cas.dt, 0.4
     k, v_ff, at_zero = 0, v, None
     for n in range(100):
@@ -521,7 +521,7 @@ def _stop_ramp_p_ref(wheels: bool):
             cas.odometry(0.0, 0.0, 0.0, 0.0, ang, ang, v / r, v / r)
         else:
             cas.odometry_without_wheels(0.0, 0.0, 0.0, 0.0)
-        out = cas.step(v_ff, 0.0, walker_release=n < 40)
+        out = cas.step(v_ff, 0.0, walker_release=n < 40 or hands_off, stop_ramp=n >= 40)
         if v_ff == 0.0 and at_zero is None:
             at_zero = out.p_ref
         k += 1
@@ -536,6 +536,23 @@ def test_the_stop_ramp_moves_the_hold_point_ahead_unless_the_speed_is_pitch_carr
     assert end > at_zero + 0.1 and end > p  # still ahead of a robot that has not stopped
     at_zero, end, p = _stop_ramp_p_ref(wheels=False)
     assert end == at_zero
+
+
+def test_a_walk_ending_in_the_stop_ramp_with_the_hands_off_puts_the_lean_back():
+    """The velocity loop keeps the lean learnt against the push when a walk ends in the
+    supervisor's ramp while hands are on the grips (they may push on), and puts it back, as
+    after a let-go, when they are off (kept, an e-stop pressed just after letting go rolled
+    the robot 0.21 m back towards the walker instead of 0.13 m: a reviewer's harness). The hold
+    point follows the stop either way, except on a pitch-carried speed."""
+    for hands_off in (False, True):
+        cas = CC.build_cascade(CC.load_control_config())
+        at_zero, end, p = _stop_ramp_p_ref(wheels=True, hands_off=hands_off, cas=cas)
+        assert end > at_zero + 0.1 and end > p
+        # the walk began at sample 0: what the integrator learnt since is put back at the
+        # walk's end (VelocityLoop.walk_edge) only with the hands off, else kept for later
+        assert cas.velocity.unrestored is not hands_off
+        at_zero, end, p = _stop_ramp_p_ref(wheels=False, hands_off=hands_off)
+        assert end == at_zero  # never on the drifting pitch-carried speed
 
 
 def test_motors_at_zero_volts_hold_the_loops_and_the_odometry_runs_on():

@@ -239,17 +239,14 @@ def test_force_messages_lost_while_walking_are_hands_off_not_a_stalled_graph(tmp
     assert int(diag["forces.stale"]) >= 38 and int(diag["join.forced"]) >= 38, diag
 
 
-def test_estop_while_walking_with_hands_on_is_a_controlled_stop_while_balancing(tmp_path):
-    """/safety/estop asserted at 5 s while the walker still pushes (the scenario's hands stay on
-    the handrail until 10.5 s): protective stop category 2, the cascade and the steering follow
-    the supervisor's ramp to a stop instead of the intent, the hold point moves ahead to where
-    the robot can stop (left where the ramp ended it lay 0.5 m behind the robot, which then
-    rolled back 0.6 m towards the walker at up to 0.24 m/s), the motors keep balancing."""
+def _estop_at(tmp_path, at, duration):
+    """walk_assist with /safety/estop asserted from sample ``at`` on (a level, published while
+    plant_sim holds that sample, so the press lands there): _run's results and the subscriber
+    count seen at each press."""
     import rclpy
 
     from twip_msgs_py import convert as cv  # noqa: F401  (the contract's message types)
     from twip_msgs_py.qos import qos_profile
-    at = 5.0
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
@@ -264,12 +261,22 @@ def test_estop_while_walking_with_hands_on_is_a_controlled_stop_while_balancing(
                 pub.publish(t.msg_class()(data=True))
                 pressed.append(pub.get_subscription_count())
 
-        rec, info, trans, bag, died, logs = _run(
-            tmp_path, "walk_assist", 10.0,
-            [{"kind": "pause", "target": "clock", "t0": at, "t1": at + DT / 2, "value": 3.0}],
-            every=press, engaged=paused, mark=PAUSED)
+        res = _run(tmp_path, "walk_assist", duration,
+                   [{"kind": "pause", "target": "clock", "t0": at, "t1": at + DT / 2,
+                     "value": 3.0}], every=press, engaged=paused, mark=PAUSED)
     finally:
         rclpy.shutdown(context=ctx)
+    return (*res, pressed)
+
+
+def test_estop_while_walking_with_hands_on_is_a_controlled_stop_while_balancing(tmp_path):
+    """/safety/estop asserted at 5 s while the walker still pushes (the scenario's hands stay on
+    the handrail until 10.5 s): protective stop category 2, the cascade and the steering follow
+    the supervisor's ramp to a stop instead of the intent, the hold point moves ahead to where
+    the robot can stop (left where the ramp ended it lay 0.5 m behind the robot, which then
+    rolled back 0.6 m towards the walker at up to 0.24 m/s), the motors keep balancing."""
+    at = 5.0
+    rec, info, trans, bag, died, logs, pressed = _estop_at(tmp_path, at, 10.0)
     assert died is None, died
     stop = [x for x in trans if x[2] == "protective_stop"]
     assert stop and "e-stop" in stop[0][3] and at <= stop[0][0] <= at + 2 * DT, (
@@ -550,3 +557,21 @@ def test_sensors_lost_while_walking_in_realtime_are_a_controlled_stop_not_a_fall
     assert np.sum(late) <= 9 and np.sum(late[t[t >= 5.0] >= 5.5]) <= 1, np.flatnonzero(late)
     assert np.max(np.abs(v[t >= 7.0])) < 0.5 * float(np.interp(5.0, t, v))  # stopping
     assert np.max(np.abs(rec["v_left"][t >= 6.0])) > 0  # motors on: balancing
+
+
+def test_estop_just_after_letting_go_puts_the_learnt_lean_back(tmp_path):
+    """/safety/estop at 10.5 s, as the walker's hands come off the handrail (walk_assist: 7.5 N
+    per grip down to 0 over 10-10.5 s): the walk ends inside the supervisor's stop ramp, but
+    with the hands off (the decision's hands_on), so the velocity loop puts back the lean it
+    learnt against the push, as after a plain let-go. It kept it, as it must while hands may
+    still push, and the robot rolled back further towards the walker."""
+    at = 10.5
+    rec, info, trans, bag, died, logs, pressed = _estop_at(tmp_path, at, 12.4)
+    assert died is None, died
+    stop = [x for x in trans if x[2] == "protective_stop"]
+    assert stop and "e-stop" in stop[0][3] and at <= stop[0][0] <= at + 2 * DT, trans
+    tt = rec["t"]
+    p = rec["p"][tt >= at]
+    back = p.max() - np.min(p[np.argmax(p):])
+    assert back < 0.05, back  # towards the walker by 12.4 s: 0.014 m; 0.094 m with it kept
+    assert _balanced(rec)

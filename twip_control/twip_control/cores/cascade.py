@@ -119,23 +119,26 @@ class CascadeCore:
         self._wheels = False
         return self._od
 
-    def step(self, v_ff=0.0, e_p=0.0, walker_release=True) -> CascadeOutput:
+    def step(self, v_ff=0.0, e_p=0.0, walker_release=True, stop_ramp=None) -> CascadeOutput:
         """Phase 2 of sample k: motion command -> V_psi (uses the odometry of phase 1).
 
-        walker_release: False while the command is the supervisor's stop ramp
-        (safety.walk_override): the walker may still push, so a walk that ends then keeps the
-        lean learnt against the push (cores/velocity.py). The hold point still moves ahead to
-        where the robot can stop (cores/position.py; left where the ramp ends, it lay 0.5 m
-        behind the robot, which then rolled back that far towards the walker), unless the
-        speed is the pitch-carried estimate of stale encoders: that open-loop estimate drifts,
-        and a hold point that follows it let the robot run away (0.6 m/s within 6 s)."""
+        stop_ramp: True while the command is the supervisor's stop ramp (safety.walk_override;
+        default: ``not walker_release``). The hold point still moves ahead to where the robot
+        can stop (cores/position.py; left where the ramp ends, it lay 0.5 m behind the robot,
+        which then rolled back that far towards the walker), unless the speed is the
+        pitch-carried estimate of stale encoders: that open-loop estimate drifts, and a hold
+        point that follows it in the ramp let the robot run away (0.6 m/s within 6 s).
+        walker_release: False while the walker may still push in the ramp (hands on the grips),
+        so a walk that ends then keeps the lean learnt against the push (cores/velocity.py)."""
+        if stop_ramp is None:
+            stop_ramp = not walker_release
         od = self._od
         if od is None:
             raise ParamError("cascade: step() before odometry() of this sample")
         self._od = None
         w = od.v + self.lever * od.pitch_rate if self.lever else od.v
         if self.loops == "position":
-            v_ref = self.position.step(od.s, v_ff, e_p, w, walker_release or self._wheels)
+            v_ref = self.position.step(od.s, v_ff, e_p, w, not stop_ramp or self._wheels)
         else:
             v_ref = v_ff + 0.0 * od.s
         if self.loops == "balance":

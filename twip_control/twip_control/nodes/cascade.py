@@ -113,7 +113,7 @@ class Cascade(ShellNode):
         wc = self.decision.walk_command(cmd)
         if self.motors.gated():  # 0 V on the motors: no windup, start from rest when it ends
             self.core.reset_loops()
-        co = self.core.step(wc.v_ff, wc.e_p, walker_release=not wc.overridden)
+        co = self.core.step(wc.v_ff, wc.e_p, wc.walker_release, stop_ramp=wc.overridden)
         # V_psi first: the mixer (and so the plant) waits for it; the state is for the record
         self.pub_v.publish(cv.voltage_to_msg("balance_voltage", k, co.v_psi))
         self.pub_state.publish(cv.cascade_state_to_msg(k, (co.psi_ref, co.v_ref, co.p_ref,
