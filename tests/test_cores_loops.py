@@ -74,6 +74,24 @@ def test_intent_walk_commands_are_slew_limited_both_ways():
     assert np.allclose(vb[-1], 3 * cfg["walk_accel_mps2"] * dt)
 
 
+def test_a_reversed_walk_command_first_comes_to_zero():
+    """Push then pull: the command slows to 0 at the decel limit and only then grows the
+    other way at the accel limit (stepping across zero at the decel limit let |v_ff| grow by
+    0.015 m/s in one sample, 0.6 m/s^2 against walk_accel_mps2 0.5: a reviewer's case)."""
+    cfg = CC.load_control_config()["handrail_intent"]["intent"]
+    dt, up, down = 0.025, cfg["walk_accel_mps2"], cfg["walk_decel_mps2"]
+    for batch in (False, True):
+        it = CC.build_intent(CC.load_control_config())
+        f = (lambda x: np.full(2, x)) if batch else float
+        v = [float(np.max(it.step(f(5.0), f(5.0)).v_ff)) for _ in range(5)]
+        v += [float(np.max(it.step(f(-5.0), f(-5.0)).v_ff)) for _ in range(20)]
+        d = np.diff([0.0] + v)
+        grows = np.abs(v) > np.abs([0.0] + v[:-1])
+        assert np.all(np.abs(d[grows]) <= up * dt * (1 + 1e-9)), d
+        assert np.all(np.abs(d) <= down * dt * (1 + 1e-9)), d
+        assert 0.0 in v and min(v) < -0.05  # it passes through zero, then walks backwards
+
+
 def test_velocity_loop_limit_and_back_calculation():
     v = VelocityLoop(0.0335, 0.0335, 0.025, math.radians(3.0), 1.0)
     for _ in range(4000):  # 100 s of a large speed error: saturated at 3 deg

@@ -175,12 +175,17 @@ class IntentCore:
 
 
 def _slew(x, target, up, down, batch):
-    """x moved toward target: |x| grows by at most ``up``, shrinks by at most ``down``
-    (``batch``: x and target are (N,) arrays; the caller knows, which saves the checks on one
-    plant)."""
+    """x moved toward target: |x| grows by at most ``up``, shrinks by at most ``down``; a
+    reversal first comes to zero (as the supervisor's WalkLimiter does: stepping across zero at
+    ``down`` let |x| grow by up to ``down`` in one sample, 0.8 m/s^2 against walk_accel 0.5).
+    ``batch``: x and target are (N,) arrays; the caller knows, which saves the checks on one
+    plant."""
     if batch:
         x, target = np.asarray(x, float), np.asarray(target, float)
-        step = np.where((np.abs(target) > np.abs(x)) & (x * target >= 0.0), up, down)
+        target = np.where(x * target < 0.0, 0.0, target)
+        step = np.where(np.abs(target) > np.abs(x), up, down)
         return x + np.clip(target - x, -step, step)
-    step = up if abs(target) > abs(x) and x * target >= 0.0 else down
+    if x * target < 0.0:
+        target = 0.0
+    step = up if abs(target) > abs(x) else down
     return x + sat(target - x, step)
