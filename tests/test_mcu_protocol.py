@@ -136,3 +136,56 @@ def test_random_noise_never_yields_a_frame_and_never_raises():
     assert p.feed(noise) == []
     out = p.feed(mp.encode_sensors(sensors(3)))
     assert [m.seq for m in out] == [3]
+
+
+def _frame_with(seq, **fields):
+    """A SENSORS frame with any field values (the encoder refuses out-of-range ones): packed by
+    hand with a valid CRC, as a misbehaving MCU would send it."""
+    f = sensors(seq, **fields)
+    payload = mp.SENSORS_PAYLOAD.pack(f.mcu_time_us, f.enc_left, f.enc_right, f.fsr_left,
+                                      f.fsr_right, f.status, f.last_cmd_sample, f.rx_errors)
+    return mp.encode_frame(mp.MSG_SENSORS, seq, payload)
+
+
+def test_a_repeated_or_late_frame_is_stale_not_the_newest():
+    # the reviewer's case: [12, 11] in one read after 10, 11 gave 11 (an older e-stop bit and
+    # older counts, published with a fresh stamp) as "the newest"
+    p = mp.FrameParser()
+    assert [m.seq for m in p.feed(b"".join(mp.encode_sensors(sensors(i)) for i in (10, 11)))] \
+        == [10, 11]
+    assert [m.seq for m in p.feed(mp.encode_sensors(sensors(12)) +
+                                  mp.encode_sensors(sensors(11)))] == [12]
+    assert p.counters.stale_frames == 1 and p.counters.seq_gaps == 0
+    out = p.feed(b"".join(mp.encode_sensors(sensors(i)) for i in (13, 15, 14, 16, 16)))
+    assert [m.seq for m in out] == [13, 15, 16]  # 14 came late, 16 twice
+    assert p.counters.stale_frames == 3 and p.counters.frames_lost == 1
+    # further behind than REORDER_WINDOW is the MCU's restart (its numbers start at 0 again)
+    assert [m.seq for m in p.feed(mp.encode_sensors(sensors(16 + mp.REORDER_WINDOW)))] == [32]
+    assert [m.seq for m in p.feed(mp.encode_sensors(sensors(0)))] == [0]
+    assert p.counters.seq_gaps == 3
+
+
+def test_an_intact_frame_with_a_field_out_of_its_range_is_dropped():
+    p = mp.FrameParser()
+    bad = (_frame_with(0, fsr_left=65535) + _frame_with(1, fsr_right=4096) +
+           _frame_with(2, status=0xF8))  # 75 538 N through the FSR curve; reserved bits
+    assert p.feed(bad + mp.encode_sensors(sensors(3))) != []
+    assert p.counters.range_errors == 3 and p.counters.crc_errors == 0
+    assert [m.seq for m in mp.FrameParser().feed(bad)] == []
+
+
+def test_a_corrupted_length_byte_costs_only_its_own_frame():
+    f7 = bytearray(mp.encode_sensors(sensors(7)))
+    f7[4] = 0x40  # the length field: 64 (<= MAX_PAYLOAD) instead of 23
+    p = mp.FrameParser()
+    assert p.feed(bytes(f7)) == []
+    assert [m.seq for m in p.feed(mp.encode_sensors(sensors(8)))] == [8]  # not held back
+    assert p.counters.length_errors >= 1
+
+
+def test_every_skipped_byte_counts_as_garbage():
+    bad = bytearray(mp.encode_sensors(sensors(0)))
+    bad[12] ^= 0x40
+    p = mp.FrameParser()
+    assert [m.seq for m in p.feed(bytes(bad) + mp.encode_sensors(sensors(1)))] == [1]
+    assert p.counters.crc_errors == 1 and p.counters.garbage_bytes == len(bad)

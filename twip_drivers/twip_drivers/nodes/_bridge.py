@@ -21,6 +21,7 @@ from twip_msgs_py.node_tools import ConfigError, ParamSpec, ShellNode, declare_p
 # counters whose growth means the line or the device misbehaved (WARN until they stop growing)
 FAULT_COUNTERS = ("serial_errors", "open_failures", "crc_errors", "length_errors",
                   "version_errors", "type_errors", "garbage_bytes", "frames_lost", "timeouts",
+                  "stale_frames", "range_errors",
                   "bus_over_run", "error_status", "implausible", "mode_lost", "system_errors",
                   "silence_drops", "commands_not_sent")
 

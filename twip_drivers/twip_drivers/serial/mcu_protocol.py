@@ -154,10 +154,31 @@ class ParserCounters:
     type_errors: int = 0  # intact frame of an unknown type
     seq_gaps: int = 0  # times the sequence number did not advance by one
     frames_lost: int = 0  # frames missing according to the sequence numbers
+    stale_frames: int = 0  # a repeat or a frame up to REORDER_WINDOW behind the last: dropped
+    range_errors: int = 0  # intact frame with a field outside its documented range: dropped
     garbage_bytes: int = 0  # bytes skipped while looking for a sync
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+REORDER_WINDOW = 16  # a frame this many or fewer behind the last one is stale, not a restart
+STATUS_KNOWN = STATUS_MOTORS_ENABLED | STATUS_WATCHDOG_TRIPPED | STATUS_ESTOP
+
+
+def _out_of_range(msg) -> Optional[str]:
+    """What is outside the documented range of an intact frame (docs/protocol.md), else None."""
+    if isinstance(msg, SensorFrame):  # encoder counts: any int32 (cores/encoder.py checks)
+        for name in ("fsr_left", "fsr_right"):
+            if getattr(msg, name) > FSR_MAX:
+                return f"{name}={getattr(msg, name)} > {FSR_MAX}"
+        if msg.status & ~STATUS_KNOWN:
+            return f"status=0x{msg.status:02x}: reserved bits set"
+    elif isinstance(msg, MotorCommand):
+        for name in ("v_left", "v_right"):
+            if abs(getattr(msg, name)) > VOLTAGE_LIMIT + 1e-9:
+                return f"{name}={getattr(msg, name):g} V beyond +-{VOLTAGE_LIMIT} V"
+    return None
 
 
 class FrameParser:
@@ -165,7 +186,12 @@ class FrameParser:
 
     Survives garbage (scans for the sync), truncated frames and corrupted bytes (a failed CRC
     or an impossible length drops one byte and rescans, so a good frame hidden behind a false
-    sync is still found). Sequence numbers are checked per message type.
+    sync is still found; a length that is wrong for a known type of this version is refused
+    before waiting for that many bytes, so it costs one frame, not the next one too). Sequence
+    numbers are checked per message type: a repeat, or a frame up to REORDER_WINDOW behind the
+    last one, is stale and dropped (the newest frame is the one with the newest number, not
+    the last to arrive); further behind is taken as the peer's restart. An intact frame with a
+    field outside its documented range is dropped (``range_errors``), never passed on.
     """
 
     def __init__(self):
@@ -196,8 +222,10 @@ class FrameParser:
             if len(buf) < HEADER_LEN:
                 break
             _, version, msg_type, length, seq = HEADER.unpack_from(buf)
-            if length > MAX_PAYLOAD:
+            if length > MAX_PAYLOAD or (version == PROTOCOL_VERSION and msg_type in _KNOWN
+                                        and length != _KNOWN[msg_type]):
                 c.length_errors += 1
+                c.garbage_bytes += 1
                 del buf[:1]
                 continue
             total = HEADER_LEN + length + CRC_LEN
@@ -206,6 +234,7 @@ class FrameParser:
             (crc_rx,) = struct.unpack_from("<H", buf, HEADER_LEN + length)
             if crc16(bytes(buf[2:HEADER_LEN + length])) != crc_rx:
                 c.crc_errors += 1
+                c.garbage_bytes += 1
                 del buf[:1]
                 continue
             payload = bytes(buf[HEADER_LEN:HEADER_LEN + length])
@@ -220,8 +249,15 @@ class FrameParser:
             if msg is None:
                 c.length_errors += 1
                 continue
+            if _out_of_range(msg) is not None:
+                c.range_errors += 1
+                continue
             last = self._last_seq.get(msg_type)
             if last is not None and seq != (last + 1) & 0xFFFF:
+                behind = (last - seq) & 0xFFFF
+                if behind <= REORDER_WINDOW:  # a repeat or a late frame: not the newest
+                    c.stale_frames += 1
+                    continue
                 c.seq_gaps += 1
                 ahead = (seq - last - 1) & 0xFFFF
                 if ahead < 0x8000:
