@@ -189,3 +189,17 @@ def test_every_skipped_byte_counts_as_garbage():
     p = mp.FrameParser()
     assert [m.seq for m in p.feed(bytes(bad) + mp.encode_sensors(sensors(1)))] == [1]
     assert p.counters.crc_errors == 1 and p.counters.garbage_bytes == len(bad)
+
+
+@pytest.mark.parametrize("kw, words", [
+    ({"enable": "false"}, "enable='false': expected True or False"),  # truthy: enabled
+    ({"enable": 1}, "enable=1: expected True or False"),
+    ({"v_left": "1.5"}, "v_left='1.5': not a number of volts"),
+    ({"v_left": True}, "v_left=True: not a number of volts"),
+    ({"v_right": 10**400}, "v_right=1000"),  # an OverflowError before: not a refused command
+])
+def test_a_motor_command_of_the_wrong_type_is_refused_naming_it(kw, words):
+    c = mp.MotorCommand(**{"seq": 0, "sample": 1, "v_left": 1.0, "v_right": 1.0, **kw})
+    with pytest.raises(ValueError) as e:
+        mp.encode_motor_cmd(c)
+    assert str(e.value).startswith(words), e.value

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import struct
 from typing import Optional, Union
 
@@ -97,8 +98,14 @@ def _i(name: str, value, bits: int) -> int:
 
 
 def volts_to_mv(name: str, volts: float) -> int:
-    """Volts -> int16 millivolts; a non-finite or out-of-range voltage is refused, not clipped."""
-    v = float(volts)
+    """Volts -> int16 millivolts; a non-finite or out-of-range voltage, or one that is not a
+    number (a string, a bool), is refused, not clipped or converted."""
+    if isinstance(volts, bool) or not isinstance(volts, numbers.Real):
+        raise ValueError(f"{name}={volts!r}: not a number of volts")
+    try:
+        v = float(volts)
+    except OverflowError:
+        raise ValueError(f"{name}={volts!r} V is not finite within +-{VOLTAGE_LIMIT} V") from None
     if not math.isfinite(v) or abs(v) > VOLTAGE_LIMIT:
         raise ValueError(f"{name}={volts!r} V is not finite within +-{VOLTAGE_LIMIT} V")
     return int(round(v / MILLIVOLT))
@@ -125,6 +132,8 @@ def encode_sensors(f: SensorFrame) -> bytes:
 
 
 def encode_motor_cmd(c: MotorCommand) -> bytes:
+    if not isinstance(c.enable, bool):  # "false" is truthy: it would enable the motors
+        raise ValueError(f"enable={c.enable!r}: expected True or False")
     payload = MOTOR_CMD_PAYLOAD.pack(
         _u("sample", c.sample, 32), volts_to_mv("v_left", c.v_left),
         volts_to_mv("v_right", c.v_right), FLAG_ENABLE if c.enable else 0)
