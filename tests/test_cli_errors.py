@@ -300,10 +300,32 @@ def test_replay_says_when_a_topic_has_no_subscriber_after_the_wait(tmp_path):
     ("mixer.motor_voltage_limit_v=1e9", "outside the range (0.0, 24.0] of this key"),
     ("cascade.balance.voltage_limit_v=-1.0", "outside the range (0.0, 24.0] of this key"),
     ("plant_sim.noise=maybe", "plant_sim.noise='maybe': expected true or false"),
+    # a key config/control.yaml does not have changed nothing, while the JSON listed it
+    ("imu_driver.pitch_offset_deg=1", "unknown key 'pitch_offset_deg' in imu_driver"),
+    ("handrail_intent.bogus=1", "unknown key 'bogus' in handrail_intent"),
+    ("cascade.nosuch.kp=1", "cascade has no section 'nosuch'"),
+    ("cascade.velocity=3", "cascade.velocity is a section"),
+    ("cascade.devices.encoder.counts_per_rev=true",
+     "expected a number, like the default cascade.devices.encoder.counts_per_rev=4096"),
+    ("cascade.velocity.restore_balance_point_after_walk=1", "expected true or false"),
 ])
 def test_set_keys_the_run_would_ignore_or_a_node_would_refuse_are_refused(bad, needle, capsys):
     rc, err = _run(["sim", "--scenario", "balance", "--set", bad], capsys)
     assert rc == 2 and needle in err, err
+
+
+def test_no_noise_and_a_noise_override_contradict(capsys):
+    rc, err = _run(["sim", "--scenario", "balance", "--no-noise", "--set",
+                    "plant_sim.noise=true"], capsys)
+    assert rc == 2 and "contradicts --no-noise" in err, err  # --no-noise won silently
+
+
+def test_sweep_refuses_a_bad_set_before_announcing_the_work(capsys):
+    rc, err = _run(["sweep", "--limit", "1", "--hist", "", "--set", "imu_driver.bogus=1"],
+                   capsys)
+    assert rc == 2 and err.strip().splitlines() == [
+        "twip sweep: --set 'imu_driver.bogus=1': unknown key 'bogus' in imu_driver; it has "
+        "['devices']"], err
 
 
 def test_a_config_file_that_is_not_yaml_names_file_and_line(tmp_path, monkeypatch, capsys):

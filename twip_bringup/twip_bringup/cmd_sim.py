@@ -55,7 +55,7 @@ def run(args) -> int:
     noise = False if args.no_noise else None
     sets = (list(offline.paper_outer_loop_sets()) if args.paper_outer_loops else []) + args.set
     try:
-        design, control, sim = offline.parse_sets(sets)
+        design, control, sim = offline.parse_sets(sets, no_noise=args.no_noise)
         kw = dict(params=args.params, seed=args.seed, noise=noise, design_cfg=design,
                   control_overrides=control, sim_overrides=sim)
         res = offline.run(args.scenario, balance_point_deg=args.balance_point, **kw)

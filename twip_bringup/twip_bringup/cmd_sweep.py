@@ -50,6 +50,13 @@ def run(args) -> int:
                   f"{', '.join(f'{v:g}' for v in dup)}", file=sys.stderr)
             return 2
     sets = (list(offline.paper_outer_loop_sets()) if args.paper_outer_loops else []) + args.set
+    try:  # refused before the announcement of the work, in one line
+        from twip_sim.params import load_plant_params
+        offline.parse_sets(sets, no_noise=args.no_noise)
+        load_plant_params(args.params)
+    except ValueError as e:
+        print(f"twip sweep: {e}", file=sys.stderr)
+        return 2
     n = len(args.balance_points) * len(args.seeds)
     print(f"twip sweep: the grid x {len(args.balance_points)} balance point(s) x "
           f"{len(args.seeds)} seed(s) through position_hold ({n} batch run(s); ~3-5 s each "

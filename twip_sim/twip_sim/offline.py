@@ -65,12 +65,13 @@ def paper_outer_loop_sets() -> tuple:
             "cascade.velocity.speed_filter_tc_s=0.0", *WHEEL_SPEED_LOOP)
 
 
-def parse_sets(items) -> tuple:
+def parse_sets(items, no_noise: bool = False) -> tuple:
     """``KEY=VALUE`` overrides -> (design_cfg, control_overrides, sim_overrides).
 
     KEY starts with ``design.`` (config/design.yaml), a control node (``cascade.``, ``steering.``,
     ``mixer.``, ``handrail_intent.``, ...: config/control.yaml) or ``plant_sim.``
-    (config/sim.yaml); VALUE is YAML (numbers, true/false, words).
+    (config/sim.yaml); VALUE is YAML (numbers, true/false, words). ``no_noise``: the command's
+    --no-noise, which a ``plant_sim.noise`` override would contradict (it won silently).
     """
     import yaml
     from twip_control.cores.config import NODES
@@ -83,6 +84,8 @@ def parse_sets(items) -> tuple:
             raise ValueError(f"--set {item!r}: expected FILE_SECTION.KEY=VALUE, e.g. "
                              "design.velocity.kp=0.2")
         value = yaml.safe_load(raw)
+        if no_noise and parts == ["plant_sim", "noise"]:
+            raise ValueError(f"--set {item!r}: contradicts --no-noise; give one of them")
         if parts[0] == "plant_sim" and parts[1:] in (["params"], ["balance_point_deg"]):
             flag = ("--params" if parts[1] == "params" else
                     "--balance-point (sweep: --balance-points; default: the scenario's)")
@@ -100,10 +103,46 @@ def parse_sets(items) -> tuple:
         else:
             raise ValueError(f"--set {item!r}: unknown section {parts[0]!r}; use design, "
                              f"plant_sim or one of {list(NODES)}")
+        if tgt is control:
+            _check_control_key(item, parts, value)
         for p in path[:-1]:
             tgt = tgt.setdefault(p, {})
         tgt[path[-1]] = value
     return design or None, control or None, sim or None
+
+
+def _check_control_key(item: str, parts: list, value) -> None:
+    """A control override must name a key of config/control.yaml (an unknown one, e.g.
+    ``imu_driver.pitch_offset_deg`` for ``imu_driver.devices.imu.pitch_offset_deg``, changed
+    nothing while the run's JSON listed it) and carry a value of that key's kind (a bool is
+    not a count, a word is not a number)."""
+    from twip_control.cores.config import load_control_config
+    node = load_control_config()[parts[0]]
+    where = parts[0]
+    for k in parts[1:-1]:
+        node = node.get(k) if isinstance(node, dict) else None
+        if not isinstance(node, dict):
+            raise ValueError(f"--set {item!r}: {where} has no section {k!r}")
+        where += f".{k}"
+    leaf = parts[-1]
+    if leaf not in node:
+        raise ValueError(f"--set {item!r}: unknown key {leaf!r} in {where}; it has "
+                         f"{sorted(node)}")
+    default = node[leaf]
+    if isinstance(default, dict):
+        raise ValueError(f"--set {item!r}: {where}.{leaf} is a section; name one of its keys: "
+                         f"{sorted(default)}")
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, (int, float)):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, type(default))
+    if not ok:
+        kind = ("true or false" if isinstance(default, bool) else "a number"
+                if isinstance(default, (int, float)) else f"a {type(default).__name__}")
+        raise ValueError(f"--set {item!r}: expected {kind}, like the default "
+                         f"{where}.{leaf}={default!r}")
 
 
 @dataclasses.dataclass
