@@ -34,6 +34,10 @@ BAD_VALUES = [
     (["analyze", "{tmp}", "--window", "0", "nan"], "--window", "nan"),
     (["replay", "{tmp}", "--rate", "0"], "--rate", "0"),
     (["replay", "{tmp}", "--rate", "-2"], "--rate", "-2"),
+    (["replay", "{tmp}", "--rate", "1e-308"], "--rate", "1e-308"),  # an OverflowError later
+    (["sim", "--scenario", "balance", "--plot", "~nosuchuser/x.png"], "--plot", "~nosuchuser"),
+    (["sim", "--scenario", "balance", "--plot", "/tmp/" + "a" * 300 + ".png"], "--plot",
+     "File name too long"),
     (["replay", "{tmp}", "--wait-for-subscribers", "-1"], "--wait-for-subscribers", "-1"),
     (["teleop", "--rate", "0.1"], "--rate", "0.1"),
     (["teleop", "--step", "0"], "--step", "0"),
@@ -45,6 +49,8 @@ BAD_VALUES = [
     (["devices", "emulate", "--duration", "-1"], "--duration", "-1"),
     (["devices", "probe", "--imu", "{tmp}/x", "--samples", "0"], "--samples", "0"),
     (["devices", "probe", "--mcu", "{tmp}/x", "--rate", "inf"], "--rate", "inf"),
+    (["devices", "probe", "--imu", "{tmp}/x", "--rate", "1e-300"], "--rate", "1e-300"),
+    (["devices", "emulate", "--period", "1e-300"], "--period", "1e-300"),
 ]
 
 
@@ -312,6 +318,20 @@ def test_replay_says_when_a_topic_has_no_subscriber_after_the_wait(tmp_path):
 def test_set_keys_the_run_would_ignore_or_a_node_would_refuse_are_refused(bad, needle, capsys):
     rc, err = _run(["sim", "--scenario", "balance", "--set", bad], capsys)
     assert rc == 2 and needle in err, err
+
+
+def test_launch_refuses_conflicting_options_before_creating_the_run_folder(tmp_path, capsys):
+    run = tmp_path / "new" / "run"
+    rc, err = _run(["launch", "--backend", "emulated", "--record", str(run), "--faults",
+                    '[{"kind": "estop", "target": "mcu", "t0": 5, "t1": 5.5}]'], capsys)
+    assert rc == 2 and "an estop fault with --backend emulated" in err, err
+    assert "created folder" not in err and not (tmp_path / "new").exists()
+
+
+def test_replay_refuses_an_option_that_would_do_nothing(tmp_path, capsys):
+    (tmp_path / "x").touch()
+    rc, err = _run(["replay", str(tmp_path), "--skip-other-time-bases"], capsys)
+    assert rc == 2 and "--skip-other-time-bases needs --timing stamp" in err, err
 
 
 def test_no_noise_and_a_noise_override_contradict(capsys):

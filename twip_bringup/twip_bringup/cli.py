@@ -61,6 +61,9 @@ def main(argv=None) -> int:
         # recovered copy of a truncated bag in the temp folder was left behind otherwise)
         signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
+        check = getattr(args, "check", None)  # a subcommand's checks across options: before
+        if check is not None:                 # any folder is created or work is announced
+            check(args)
         cli_types.prepare_outputs(args, prog)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -187,6 +187,20 @@ def _writable_folder_on_the_way(p: pathlib.Path) -> Optional[str]:
     return None
 
 
+def _path_errors(check: Callable[[str], str]) -> Callable[[str], str]:
+    """A path check whose OSError (a name too long, an I/O error) or RuntimeError (``~user``
+    without that user) is refused as the option's value, not raised as a traceback."""
+    def checked(text: str):
+        try:
+            return check(text)
+        except (OSError, RuntimeError) as e:
+            shown = text if len(text) <= 80 else text[:77] + "..."
+            raise argparse.ArgumentTypeError(
+                f"{shown}: {getattr(e, 'strerror', None) or e}") from None
+    checked.__name__, checked.__doc__ = check.__name__, check.__doc__
+    return checked
+
+
 class OutputPath(str):
     """A checked output path; ``kind`` is 'file' or 'dir'. cli.main creates what is missing."""
     kind = "file"
@@ -196,6 +210,7 @@ class OutputDir(OutputPath):
     kind = "dir"
 
 
+@_path_errors
 def output_file(text: str) -> OutputPath:
     """A file to write: not a folder; its folder exists or can be created, and is writable."""
     if not text:
@@ -203,6 +218,8 @@ def output_file(text: str) -> OutputPath:
     p = pathlib.Path(text).expanduser()
     if p.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: is a folder, expected a file name")
+    if p.is_symlink() and not p.exists():
+        raise argparse.ArgumentTypeError(f"{text}: is a broken symbolic link")
     if p.exists() and not os.access(p, os.W_OK):
         raise argparse.ArgumentTypeError(f"{text}: file is not writable")
     why = _writable_folder_on_the_way(p.parent if str(p.parent) else pathlib.Path("."))
@@ -211,6 +228,7 @@ def output_file(text: str) -> OutputPath:
     return OutputPath(str(p))
 
 
+@_path_errors
 def image_file(text: str) -> OutputPath:
     """output_file whose suffix is an image format matplotlib writes (it would otherwise fail
     after the computation, or append '.png' to a name without suffix, so the printed path
@@ -231,6 +249,7 @@ def optional_image_file(text: str):
     return "" if text == "" else image_file(text)
 
 
+@_path_errors
 def output_dir(text: str) -> OutputDir:
     """A folder to write into: an existing writable folder, or one that can be created."""
     if not text:
@@ -242,6 +261,7 @@ def output_dir(text: str) -> OutputDir:
     return OutputDir(str(p))
 
 
+@_path_errors
 def existing_path(text: str) -> str:
     """An input file or folder that exists (a bag: its folder or .mcap file)."""
     if not text:
@@ -251,6 +271,7 @@ def existing_path(text: str) -> str:
     return text
 
 
+@_path_errors
 def bag_path(text: str) -> str:
     """A bag: its folder, its .mcap file, or the run folder of `twip launch --record DIR` /
     `make demo` (which holds the bag in DIR/bag)."""

@@ -26,8 +26,8 @@ def add_parser(sub):
                    help="pitch amplitude, deg, in [-90, 90]")
     e.add_argument("--hz", type=T.nonneg_float, default=0.5,
                    help="pitch sine frequency, Hz, >= 0")
-    e.add_argument("--period", type=T.positive_float, default=0.025,
-                   help="MCU frame period, s, > 0")
+    e.add_argument("--period", type=T.float_in(0.001, 1.0), default=0.025,
+                   help="MCU frame period, s, 0.001..1")
     e.add_argument("--duration", type=T.nonneg_float, default=0.0, help="stop after this many s "
                    "(0: until Ctrl-C)")
     e.set_defaults(func=run_emulate)
@@ -37,8 +37,8 @@ def add_parser(sub):
     q.add_argument("--mcu", type=T.existing_path, metavar="PORT", help="MCU port")
     q.add_argument("--samples", type=T.positive_int, default=40,
                    help="control periods to read, >= 1")
-    q.add_argument("--rate", type=T.float_in(0.0, 1000.0, lo_open=True), default=40.0,
-                   help="reads per second, in (0, 1000]")
+    q.add_argument("--rate", type=T.float_in(0.01, 1000.0), default=40.0,
+                   help="reads per second, 0.01..1000")
     q.add_argument("--json", action="store_true", help="one JSON object at the end")
     q.set_defaults(func=run_probe)
 

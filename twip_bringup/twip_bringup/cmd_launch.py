@@ -52,7 +52,7 @@ def add_parser(sub):
                         "\"t0\": 5, \"t1\": 5.5}]', or a .json/.yaml file of one; kinds dropout, "
                         "delay, bias, glitch, unplug, pause, estop")
     p.add_argument("--quiet", action="store_true", help="do not forward node logs")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, check=check)
 
 
 class FaultSpec(NamedTuple):
@@ -228,6 +228,14 @@ def record_run_arrays(rec: dict, label: str) -> dict:
             "force_r": (t, rec["f_r_true"])}
 
 
+def check(args) -> None:
+    """Checks across options, run by cli.main before --record's folder is created."""
+    if args.faults and args.backend == "emulated" and args.faults.program.has("estop"):
+        raise T.UsageError("--faults: an estop fault with --backend emulated: the emulated "
+                           "MCU has the input (ros2 service call "
+                           "/device_emulator/fault/mcu_estop_on std_srvs/srv/Trigger)")
+
+
 def run(args) -> int:
     import signal
     # Ctrl-C (and SIGTERM) stop the graph cleanly, even where the shell started us with SIGINT
@@ -236,12 +244,8 @@ def run(args) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     if args.mode is None:  # a person at the keyboard needs real time
         args.mode = L.default_mode(args.scenario)
+    check(args)
     faults = args.faults.text if args.faults else ""
-    if faults and args.backend == "emulated":
-        if args.faults.program.has("estop"):
-            raise T.UsageError("--faults: an estop fault with --backend emulated: the emulated "
-                               "MCU has the input (ros2 service call "
-                               "/device_emulator/fault/mcu_estop_on std_srvs/srv/Trigger)")
     tmp = None
     if args.record:
         run_dir = pathlib.Path(args.record)

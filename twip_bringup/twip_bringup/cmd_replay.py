@@ -143,8 +143,8 @@ def add_parser(sub):
     p.add_argument("--topics", nargs="+", metavar="TOPIC",
                    help="contract keys (hands_left; `twip topics` lists them) or topic names "
                         "(/sim/hands/left); default: every topic")
-    p.add_argument("--rate", type=T.positive_float, default=1.0,
-                   help="speed factor, > 0 (default 1)")
+    p.add_argument("--rate", type=T.float_in(1e-3, 1e3), default=1.0,
+                   help="speed factor, 0.001..1000 (default 1)")
     p.add_argument("--timing", choices=["receive", "stamp"], default="receive",
                    help="receive: the bag's log times (default); stamp: header stamps")
     p.add_argument("--wait-for-subscribers", type=T.nonneg_float, default=0.0, metavar="S",
@@ -263,6 +263,10 @@ def _stamped(reader, names):
 
 def run(args) -> int:
     from twip_bringup.bag.reader import BagReader, msg_class
+    if getattr(args, "skip_other_time_bases", False) and args.timing != "stamp":
+        print("twip replay: --skip-other-time-bases needs --timing stamp (receive times are "
+              "one time base)", file=sys.stderr)
+        return 2
     try:
         r = BagReader(args.bag)
     except (FileNotFoundError, ValueError) as e:  # a bag that cannot be read: a runtime failure
