@@ -172,6 +172,19 @@ def set_item(text: str) -> str:
     return text
 
 
+def param_set(text: str) -> str:
+    """--params NAME: a plant parameter set of config/ (config/plant_NAME.yaml)."""
+    from twip_sim.params import available_param_sets
+    try:
+        names = available_param_sets()
+    except OSError:  # no config/ folder: the command says so itself
+        return text
+    if text not in names:
+        raise argparse.ArgumentTypeError(f"{text!r}: unknown plant parameter set; one of "
+                                         f"{names} (config/plant_NAME.yaml)")
+    return text
+
+
 def _writable_folder_on_the_way(p: pathlib.Path) -> Optional[str]:
     """Why files under folder ``p`` (existing or not) cannot be written, or None if they can."""
     q = p

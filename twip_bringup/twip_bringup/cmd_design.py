@@ -12,6 +12,8 @@ import time
 
 import numpy as np
 
+from twip_bringup import cli_types as T
+
 
 def _limit_blas_threads():
     """Small matrices in long loops: BLAS threading only adds contention (8x slower here)."""
@@ -143,7 +145,7 @@ def _jsonable(x):
 
 def add_parser(sub):
     p = sub.add_parser("design", help="robust design report: paper vs ours, 11^3 plant sweep")
-    p.add_argument("--params", default="paper",
+    p.add_argument("--params", type=T.param_set, default="paper",
                    help="plant parameter set (config/plant_<name>.yaml): paper (default) or table1")
     p.add_argument("--json", action="store_true", help="print the report as JSON (docs/design.md)")
     p.add_argument("--friction", choices=("lumped", "per_motor"), default="lumped",

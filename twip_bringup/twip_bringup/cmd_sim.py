@@ -21,7 +21,7 @@ def add_parser(sub):
     p = sub.add_parser("sim", help="run a scenario in the offline closed-loop simulator",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", required=True, choices=sorted(SCENARIOS))
-    p.add_argument("--params", default="paper",
+    p.add_argument("--params", type=T.param_set, default="paper",
                    help="plant parameter set: the NAME of a config/plant_NAME.yaml "
                         "(default paper; table1 is the paper's Table 1)")
     p.add_argument("--balance-point", type=T.balance_point_deg, default=None, metavar="DEG",

@@ -19,7 +19,7 @@ def add_parser(sub):
     from twip_bringup import cli_types as T
     p = sub.add_parser("sweep", help="robustness sweep over the 1331-plant grid (vectorized)",
                        description=__doc__.split("\n\n")[0])
-    p.add_argument("--params", default="paper",
+    p.add_argument("--params", type=T.param_set, default="paper",
                    help="plant parameter set around which the grid is built: the NAME of a "
                         "config/plant_NAME.yaml (default paper)")
     p.add_argument("--balance-points", type=T.balance_point_deg, nargs="+", default=[0.0, 1.0],
