@@ -32,8 +32,9 @@ def test_twip_sim_goto_figures(capsys):
 
 
 def test_twip_sim_refuses_bad_input(capsys):
-    assert main(["sim", "--scenario", "velocity", "--params", "nosuch"]) == 2
-    assert "nosuch" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:  # refused at parse time, naming --params
+        main(["sim", "--scenario", "velocity", "--params", "nosuch"])
+    assert e.value.code == 2 and "--params: 'nosuch'" in capsys.readouterr().err
     assert main(["sim", "--scenario", "velocity", "--set", "design.velocity.kp"]) == 2
     assert "KEY=VALUE" in capsys.readouterr().err
     assert main(["sim", "--scenario", "velocity", "--set", "cascade.velocity.bogus=1"]) == 2
