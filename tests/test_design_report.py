@@ -81,6 +81,6 @@ def test_cli_rejects_unknown_param_set(capsys):
 
     parser = argparse.ArgumentParser(prog="twip")
     cmd_design.add_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["design", "--params", "nope", "--quiet"])
-    assert args.func(args) == 2
-    assert "nope" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:  # refused at parse time, naming the option
+        parser.parse_args(["design", "--params", "nope", "--quiet"])
+    assert e.value.code == 2 and "--params: 'nope'" in capsys.readouterr().err
