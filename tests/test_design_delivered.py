@@ -170,3 +170,21 @@ def test_origin_pair_reflect_keeps_magnitude():
         balance_design({"balance": {"origin_pair_rad_s": 1e-5}})
     rem = remove_real_pair(keep.Ks, 0.02, mode="remove")
     assert rem.n == keep.Ks.n - 1
+
+
+@pytest.mark.parametrize("make", [balance_design, steering_design])
+def test_the_discrete_disk_margin_is_python_control_s(make):
+    """The sweep's disk margin of the discrete loop (ZOH, 5 ms delay, the delivered K_disc) is
+    python-control's symmetric one (skew 0): it was reported at half its value."""
+    import control
+
+    from twip_control.design.discrete import freq_grid, zoh_delay
+    from twip_control.design.report import _rows_of
+    from twip_control.design.sweep import discrete_sweep
+    d = make()
+    s = discrete_sweep(*_rows_of(d.plant), d, [0.005])
+    g = zoh_delay(d.plant, d.dt, 0.005)
+    loop = control.ss(d.K_disc.A, d.K_disc.B, d.K_disc.C, d.K_disc.D, d.dt) * \
+        control.ss(g.A, g.B, g.C, g.D, d.dt)
+    alpha = control.disk_margins(loop, freq_grid(d.dt, 4000), skew=0.0)[0]
+    assert s["worst_disk_margin"] == pytest.approx(float(alpha), rel=1e-3)

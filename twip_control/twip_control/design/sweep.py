@@ -117,7 +117,7 @@ def discrete_sweep(num, den, design, taus, w=None) -> dict:
             bpeak = np.sqrt(1 + np.abs(WG) ** 2) * np.sqrt(1 + np.abs(Ks) ** 2) / np.abs(1 + L)
             b = 1.0 / np.nanmax(bpeak, axis=1)
             S = 1 / (1 + L)
-            disk = 1.0 / np.nanmax(np.abs(2 * S - 1), axis=1)   # (S - T)/2 = S - 1/2
+            disk = 2.0 / np.nanmax(np.abs(2 * S - 1), axis=1)   # 1 / max|(S - T)/2|, = S - 1/2
         stable = rho < 1.0
         b = np.where(stable, b, 0.0)
         disk = np.where(stable, disk, 0.0)
