@@ -247,3 +247,17 @@ def test_a_window_with_too_few_samples_says_so_naming_the_window(run):
     assert out.returncode == 1 and "--window 0 0 holds too few samples for --source measured" \
         in out.stderr and "of /imu/data and" in out.stderr and "at least 2 of each" in \
         out.stderr, out.stderr
+
+
+def test_an_interactive_run_s_psi_target_is_its_scenario_s_balance_point():
+    # plant_sim gives `interactive` the scenarios' 1 deg; analyze looked it up in the script
+    # registry, which has no `interactive`, and fell back to config/sim.yaml's 0 deg
+    from types import SimpleNamespace
+
+    from twip_bringup.cmd_analyze import _balance_point
+    from twip_sim.nodes.plant_sim import get_scenario
+    reader = SimpleNamespace(metadata={"twip_run": {"run_info": "scenario=interactive"}},
+                             attachments={})
+    want = get_scenario("interactive").balance_point_deg
+    assert want == 1.0
+    assert _balance_point(reader, None) == (want, "scenario interactive")

@@ -104,3 +104,24 @@ def test_walk_assist_bag_gives_the_live_summary_s_walk_figures(tmp_path):
     cut = analyze(load_run(res.bag, window=(0.0, 16.0)))["metrics"]  # inside "turn" (13.5-17.5)
     assert cut["scenario_windows_cut"] == ["turn"]
     assert "from part of the window(s) turn: the bag ends inside them" in _figures_line(cut)
+
+    from twip_bringup.cmd_analyze import run_arrays
+    run = load_run(res.bag)
+
+    def again(series, source):  # the same run's other series through the same analysis
+        r = run_arrays(series, source, "again", "scenario=walk_assist",
+                       (run["balance_point_deg"], run["psi_target_from"]))
+        r.update({k: run[k] for k in ("intent_params", "rejected", "rejections")})
+        return analyze(r)
+    # a bag holding some messages twice: one sample per stamp (the figures were NaN)
+    dup = again({k: v + v[::50] for k, v in run["series"].items()}, run["source"])
+    assert dup["samples"] == full["samples"]
+    for k in keys:
+        assert dup["metrics"][k] == got[k], k
+    # --source measured: the figures from /odom, as on a robot without /sim/ground_truth
+    # (they came from the ground truth, labelled measured)
+    measured = analyze(load_run(res.bag, source="measured"))["metrics"]
+    robot = again({**run["series"], "ground_truth": []}, "measured")["metrics"]
+    for k in keys:
+        assert measured[k] == pytest.approx(robot[k], rel=1e-12, abs=1e-12), k
+    assert measured["hold_speed_mps"] != got["hold_speed_mps"]

@@ -116,10 +116,10 @@ def _balance_point(reader, explicit):
     ps, src = _plant_sim_params(reader)
     scen = re.search(r"scenario=(\S+)", info)
     if ps.get("scenario_balance_point", True) and (ps.get("scenario") or scen):
-        try:
-            from twip_sim import scenarios
+        try:  # plant_sim's own lookup: it knows `interactive` (no script), the registry not
+            from twip_sim.nodes.plant_sim import get_scenario
             name = ps.get("scenario") or scen.group(1)
-            return float(scenarios.get(name).balance_point_deg), f"scenario {name}"
+            return float(get_scenario(name).balance_point_deg), f"scenario {name}"
         except (ImportError, KeyError, ValueError, AttributeError):
             pass
     if "balance_point_deg" in ps:
@@ -150,10 +150,12 @@ def run_arrays(series: dict, source: str, label: str, run_info: str = "",
     att_src, pos_src = ("ground_truth", "ground_truth") if source == "truth" else ("imu", "odom")
     orient = (lambda m: m.pose.pose.orientation) if att_src == "ground_truth" else \
         (lambda m: m.orientation)
-    att = sorted((_stamp(m), pitch_yaw(orient(m))[0]) for m in series.get(att_src, []))
-    pos = sorted((_stamp(m), m.pose.pose.position.x, m.pose.pose.position.y,
-                  pitch_yaw(m.pose.pose.orientation)[1], m.twist.twist.linear.x)
-                 for m in series.get(pos_src, []))
+    # one sample per stamp: a message recorded twice is one sample, not two (its duplicate
+    # made `samples` count it and left NaN slots in the scenario figures)
+    att = sorted({_stamp(m): pitch_yaw(orient(m))[0] for m in series.get(att_src, [])}.items())
+    pos = sorted({_stamp(m): (_stamp(m), m.pose.pose.position.x, m.pose.pose.position.y,
+                              pitch_yaw(m.pose.pose.orientation)[1], m.twist.twist.linear.x)
+                  for m in series.get(pos_src, [])}.values())
     if (len(att) < 2 or len(pos) < 2) and window is not None:
         from twip_msgs_py import contract
         held = f"{len(att)} sample(s) of {contract.topic(att_src).name}" + (
@@ -434,7 +436,7 @@ def figure_record(run: dict) -> dict:
     """The run as the offline simulator's per-sample record (twip_sim.offline.RECORD keys),
     joined by header stamp onto the attitude samples; what a bag lacks is NaN."""
     ser = run["series"]
-    base = sorted(ser[run["truth_src"]], key=_ns)
+    base = sorted({_ns(m): m for m in ser[run["truth_src"]]}.values(), key=_ns)
     idx = {_ns(m): i for i, m in enumerate(base)}
     n = len(base)
     rec = {"t": np.asarray(run["t"], float)}
@@ -450,7 +452,9 @@ def figure_record(run: dict) -> dict:
                     pass
         rec[key] = a
 
-    truth = ser["ground_truth"] or ser["odom"]
+    # the run's source: --source measured takes the figures from /odom, as a robot's bag must
+    truth = ser["odom"] if run.get("source") == "measured" and ser["odom"] else \
+        (ser["ground_truth"] or ser["odom"])
     put("psi", base, lambda m: pitch_yaw(m.pose.pose.orientation if hasattr(m, "pose")
                                          else m.orientation)[0])
     put("phi", truth, lambda m: pitch_yaw(m.pose.pose.orientation)[1])
