@@ -1,5 +1,6 @@
 """Safety supervisor: each rule of docs/safety.md has a test here that fails without the rule."""
 import math
+import re
 
 import pytest
 
@@ -397,15 +398,26 @@ def test_engaging_needs_fresh_encoders():
 
 
 @pytest.mark.parametrize("key,value,needle", [
-    ("fall_angle_deg", 60.0, "must be <= 45"),
-    ("engage_angle_deg", 20.0, "must be <= 10"),
-    ("imu_max_age_periods", 1e6, "must be <= 4"),  # 0.1 s at 40 Hz
-    ("encoder_max_age_periods", 1e9, "must be <= 10"),
-    ("hands_off_samples", 10**6, "must be <= 20"),
+    ("fall_angle_deg", 60.0, "must be <= 45 "),
+    ("engage_angle_deg", 20.0, "must be <= 10 "),
+    ("imu_max_age_periods", 1e6, "must be <= 4 "),  # 0.1 s at 40 Hz
+    ("encoder_max_age_periods", 1e9, "must be <= 10 "),  # 0.25 s
+    ("force_max_age_periods", 11.0, "must be <= 10 "),
+    ("hands_on_samples", 21, "must be <= 20 "),  # 0.5 s
+    ("hands_off_samples", 10**6, "must be <= 20 "),
 ])
 def test_thresholds_beyond_what_protects_are_refused(key, value, needle):
-    with pytest.raises(ParamError, match=f"{key}={value!r}: {needle}"):
+    # the bound itself, and the value just past it is refused (the text ends in " (why)")
+    with pytest.raises(ParamError, match=f"{key}={value!r}: {re.escape(needle)}\\("):
         SupervisorParams(control_period=T, **{key: value})
+    bound = float(needle.split("<=")[1])
+    SupervisorParams(control_period=T, **{key: type(value)(bound)})  # the bound is allowed
+
+
+def test_a_slower_rate_refuses_the_shipped_periods_of_imu_age():
+    # 3 periods at 25 Hz are 0.12 s > 0.1 s (docs/safety.md)
+    with pytest.raises(ParamError, match=r"imu_max_age_periods=3.0: must be <= 2.5 \("):
+        SupervisorParams(control_period=0.04, imu_max_age_periods=3.0)
 
 
 def test_engage_angle_must_be_below_the_fall_angle():

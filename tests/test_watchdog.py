@@ -154,11 +154,15 @@ def test_one_sided_grip_names_the_silent_side_only_after_it_lasted():
             OneSidedGrip(**bad)
 
 
-@pytest.mark.parametrize("key,value", [("v_max_forward", 50.0), ("accel_max", 100.0),
-                                       ("v_max_backward", 0.6), ("yaw_rate_max", 10.0)])
-def test_walk_limits_beyond_a_walkers_pace_are_refused(key, value):
-    with pytest.raises(ParamError, match=f"walk_limits.{key}={value!r}: must be <="):
-        WalkLimitParams(**{**LIM, key: value})
+@pytest.mark.parametrize("key,cap", [("v_max_forward", 1.0), ("v_max_backward", 0.5),
+                                     ("accel_max", 2.0), ("decel_max", 3.0),
+                                     ("yaw_rate_max", 1.6), ("yaw_accel_max", 6.0)])
+def test_walk_limits_beyond_a_walkers_pace_are_refused(key, cap):
+    # docs/safety.md: 1.0 / 0.5 m/s, 2 / 3 m/s^2, 1.6 rad/s, 6 rad/s^2; just past is refused
+    over = cap * 1.01
+    with pytest.raises(ParamError, match=f"walk_limits.{key}={over!r}: must be <= {cap:g} \\("):
+        WalkLimitParams(**{**LIM, key: over})
+    WalkLimitParams(**{**LIM, key: cap})  # the cap itself is allowed
 
 
 def test_mixer_passes_voltage_before_engagement_only_in_simulation_and_never_on_estop():
