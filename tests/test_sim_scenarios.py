@@ -122,10 +122,13 @@ def test_position_hold_nominal_tuning_meets_table2_position_errors():
     assert all(ok[k] for k in ("rise", "settling", "psi_mae", "psi_rmse", "p_mae", "p_rmse")), m
 
 
+# one requirement per strict xfail, so each miss the docs state is shown on its own (measured
+# with `twip sim --paper-outer-loops --json`: settling 13.9 s, P MAE 32 mm; go-to 0.92 m and
+# 177 deg off; walk 0.73 m/s, stop 1.87 m)
 @pytest.mark.xfail(strict=True, reason=XF_VELOCITY_LOOP)
-def test_position_hold_paper_gains_settle_within_table2():
-    ok = table2_ok(sim("position_hold", PAPER).metrics)
-    assert ok["settling"] and ok["p_mae"]
+@pytest.mark.parametrize("key", ["settling", "p_mae"])
+def test_position_hold_paper_gains_settle_within_table2(key):
+    assert table2_ok(sim("position_hold", PAPER).metrics)[key]
 
 
 def test_position_hold_paper_gains_balance_and_settle():
@@ -141,9 +144,10 @@ def test_goto_fig12_delivered_reaches_and_stays():
 
 
 @pytest.mark.xfail(strict=True, reason=XF_VELOCITY_LOOP)
-def test_goto_fig12_paper_gains():
-    m = sim("goto", PAPER).metrics
-    assert m["max_final_error_m"] <= 0.02 and m["max_final_heading_error_deg"] <= 1.0
+@pytest.mark.parametrize("key,bound", [("max_final_error_m", 0.02),
+                                       ("max_final_heading_error_deg", 1.0)])
+def test_goto_fig12_paper_gains(key, bound):
+    assert sim("goto", PAPER).metrics[key] <= bound
 
 
 def test_walk_assist_fig14_delivered():
@@ -181,9 +185,13 @@ def test_walk_assist_paper_gains_turn_on_the_spot():
 
 
 @pytest.mark.xfail(strict=True, reason=XF_VELOCITY_LOOP)
-def test_walk_assist_paper_gains_speed_and_stop():
+@pytest.mark.parametrize("part", ["speed", "stop"])
+def test_walk_assist_paper_gains_speed_and_stop(part):
     m = sim("walk_assist", PAPER).metrics
-    assert 0.36 <= m["steady_speed_mps"] <= 0.44 and m["stop_distance_m"] <= 0.5
+    if part == "speed":
+        assert 0.36 <= m["steady_speed_mps"] <= 0.44
+    else:
+        assert m["stop_distance_m"] <= 0.5
 
 
 def test_seeded_runs_are_deterministic():
