@@ -229,6 +229,16 @@ class Graph:
         self._shm_cleaned = False
 
     def start(self) -> None:
+        """Start every node; if that fails part-way (Ctrl-C, a Popen error), the nodes already
+        started are stopped before the error goes on (``__exit__`` would not run: the failure
+        is inside ``__enter__``, and the nodes, in their own sessions, would be orphaned)."""
+        try:
+            self._start()
+        except BaseException:
+            self.stop(order=(RECORDER.name,))
+            raise
+
+    def _start(self) -> None:
         self.t_start = time.monotonic()
         if self.log_dir:
             self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -254,9 +264,14 @@ class Graph:
                     self.t_run_started = time.monotonic()
                     self.run_started.set()
                 self.tails[name].append(line)
-                self.log(f"[{name}] {line}")
                 if f:
                     f.write(line + "\n")
+                try:
+                    self.log(f"[{name}] {line}")
+                except Exception:  # noqa: BLE001  (a closed stdout: `twip launch | head`)
+                    # the pipe must still be read, or the node blocks once it is full and a
+                    # lockstep graph stalls; its logs/<node>.log keeps every line
+                    pass
         finally:
             if f:
                 f.close()
@@ -332,8 +347,9 @@ class Graph:
                 every()
             code = self.procs[name].poll()
             if code is not None:
-                if code != 0:
-                    raise NodeDied(name, code)
+                if not clean_exit(code):  # the same rule as stop(): a hung teardown is exit 0
+                    self.drain_output(name, 2.0)
+                    raise NodeDied(name, code, self.tails.get(name, ()))
                 return 0
             self.check_alive(allow_exit0=(name,))
             if timeout is not None and time.monotonic() - t0 > timeout:
@@ -350,8 +366,18 @@ class Graph:
         """
         first = [n for n in self.procs if n not in order]
         groups = [(first, grace)] + [([n], last_grace) for n in order if n in self.procs]
-        for names, g in groups:
-            self._signal_group(names, g)
+        # a second Ctrl-C (or SIGTERM) while stopping must not cut the stop short and leave
+        # nodes running in their own sessions: ignored until every process group is signalled
+        main = threading.current_thread() is threading.main_thread()
+        saved = [(sig, signal.signal(sig, signal.SIG_IGN)) for sig in
+                 (signal.SIGINT, signal.SIGTERM)] if main else []
+        try:
+            for names, g in groups:
+                self._signal_group(names, g)
+        finally:
+            for sig, old in saved:
+                if old is not None:  # None: a handler not set from Python, nothing to restore
+                    signal.signal(sig, old)
         for th in self._threads:
             th.join(timeout=1.0)
         codes = {n: p.poll() for n, p in self.procs.items()}
@@ -526,7 +552,7 @@ def run_graph(scenario: str = "walk_assist", mode: str = "lockstep", seed: int =
     bad = {n: c for n, c in codes.items() if c not in (0, None)}
     if bad:
         n = sorted(bad)[0]
-        raise NodeDied(n, bad[n])
+        raise NodeDied(n, bad[n], graph.tails.get(n, ()))
     info = {}
     if rec and pathlib.Path(rec + ".json").is_file():
         info = json.loads(pathlib.Path(rec + ".json").read_text())

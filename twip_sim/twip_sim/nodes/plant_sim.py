@@ -472,11 +472,15 @@ class PlantSim(ShellNode):
         out = {key: rows[:k, col[key]] for key in _REC_KEYS + _TIMING_KEYS}
         base = pathlib.Path(path)
         base.parent.mkdir(parents=True, exist_ok=True)
+        # both files atomically, the .json first: a record whose .npz exists is complete (a
+        # kill between the two left a .npz beside a missing or torn .json, which the tools
+        # then refused as bad input)
+        tmp_json = base.with_name(base.name + ".tmp.json")
+        tmp_json.write_text(json.dumps(self.run_info(rows[:k, col["latency_s"]]), indent=1))
+        os.replace(tmp_json, base.with_suffix(".json"))
         tmp = base.with_name(base.name + ".tmp.npz")
         np.savez(tmp, **out)
         os.replace(tmp, base.with_suffix(".npz"))
-        base.with_suffix(".json").write_text(json.dumps(
-            self.run_info(rows[:k, col["latency_s"]]), indent=1))
         del out, rows
         self.rec.discard()
         self.get_logger().info(f"record written: {base.with_suffix('.npz')}")
