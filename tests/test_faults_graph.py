@@ -506,6 +506,17 @@ def test_fault_program_applies_each_kind_only_in_its_window_and_refuses_bad_spec
                        "target"),
                       ('[{"kind": "dropout", "target": "imu", "t0": 0, "t1": 1, "x": 1}]', "x"),
                       ('[{"kind": "estop", "target": "imu", "t0": 0, "t1": 1}]', "target"),
+                      # accepted and misread before: a bool as a time, a glitch that reads a
+                      # valid count (4096 - 1), two overlapping faults of which one acted
+                      ('[{"kind": "dropout", "target": "imu", "t0": true, "t1": 2}]',
+                       "t0=True: a finite number"),
+                      ('[{"kind": "glitch", "target": "encoders", "t0": 0, "t1": 1, '
+                       '"value": -1}]', "value=-1: a whole number >= 0"),
+                      ('[{"kind": "glitch", "target": "encoders", "t0": 0, "t1": 1, '
+                       '"value": 2.5}]', "value=2.5"),
+                      ('[{"kind": "bias", "target": "imu", "t0": 0, "t1": 10, "value": 0.02},'
+                       ' {"kind": "bias", "target": "imu", "t0": 5, "t1": 6, "value": 0.5}]',
+                       r"bias/imu over \[0, 10\) and \[5, 6\) overlap"),
                       ("no/such/file.yaml", "file")):
         with pytest.raises(FaultError, match=word):
             FaultProgram.from_spec(bad)

@@ -62,7 +62,7 @@ class Fault:
                              f"{list(KINDS[self.kind])}")
         for name in ("t0", "t1", "value"):
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise FaultError(f"fault {self.kind}/{self.target}: {name}={v!r}: a finite number")
         if not 0.0 <= self.t0 < self.t1:
             raise FaultError(f"fault {self.kind}/{self.target}: t0={self.t0!r}, t1={self.t1!r}:"
@@ -70,6 +70,10 @@ class Fault:
         if self.kind == "delay" and not 0.0 < self.value <= MAX_DELAY_S:
             raise FaultError(f"fault delay/{self.target}: value={self.value!r}: a wall delay in "
                              f"(0, {MAX_DELAY_S}] s")
+        if self.kind == "glitch" and not (self.value >= 0 and self.value == int(self.value)):
+            # counts_per_rev + value must stay an impossible count (value -1 read 4095, valid)
+            raise FaultError(f"fault glitch/{self.target}: value={self.value!r}: a whole number "
+                             ">= 0 of counts past counts_per_rev")
         if self.kind == "pause" and not 0.0 < self.value <= MAX_PAUSE_S:
             raise FaultError(f"fault pause/{self.target}: value={self.value!r}: a wall hold in "
                              f"(0, {MAX_PAUSE_S}] s")
@@ -94,6 +98,12 @@ class FaultProgram:
             if not isinstance(f, Fault):
                 raise FaultError(f"fault {f!r}: expected a Fault")
         self.counts = {f"{f.kind}/{f.target}": 0 for f in self.faults}
+        for i, a in enumerate(self.faults):  # only the first of two overlapping ones would act
+            for b in self.faults[i + 1:]:
+                if (a.kind, a.target) == (b.kind, b.target) and a.t0 < b.t1 and b.t0 < a.t1:
+                    raise FaultError(f"faults {a.kind}/{a.target} over [{a.t0:g}, {a.t1:g}) and "
+                                     f"[{b.t0:g}, {b.t1:g}) overlap: one fault of a kind and "
+                                     "target at a time (merge them or split the windows)")
 
     @classmethod
     def from_spec(cls, spec) -> "FaultProgram":
