@@ -326,8 +326,12 @@ class PlantSim(ShellNode):
                 late.append((d, target, pub, make))
             else:
                 pub.publish(make())
+        sent = time.monotonic()  # the other readings went out now; each late one d after it
         for d, target, pub, make in sorted(late, key=lambda x: x[0]):
-            time.sleep(d)  # sim only: the plant waits for this sample's command anyway
+            # sim only: the plant waits for this sample's command anyway. Until `sent + d`, not
+            # d after the previous late one: 0.3 + 0.3 + 0.5 s went out at 0.3, 0.6, 1.1 s and
+            # passed the 1 s step deadline the 0.5 s bound on a delay is meant to stay under
+            time.sleep(max(0.0, sent + d - time.monotonic()))
             self.count(f"fault.delayed.{target}")
             pub.publish(make())
 
