@@ -47,6 +47,15 @@ def test_loss_counter_counts_gaps_of_one_publisher_only():
     assert c.lost == 9  # the larger of the two lower bounds
 
 
+def test_a_gap_in_the_backlog_of_an_exited_publisher_is_counted():
+    # the launcher stops the publishers first, then the recorder drains their queued messages:
+    # the matched count reads 0 then, and the gap went uncounted
+    c = LossCounter()
+    assert c.note(5, 1) == () and c.note(6, 1) == ()
+    assert c.note(7, 0) == () and c.note(1007, 0) == (8, 1006)
+    assert c.seq_gaps == 999
+
+
 def test_cdr_stamp_reads_the_header_stamp_of_every_stamped_contract_type():
     from rclpy.serialization import serialize_message
     for t in contract.TOPICS.values():

@@ -159,7 +159,8 @@ class LossCounter:
 
     rclpy's message info has the publisher's sequence number (Fast DDS: the writer's) but not
     which publisher sent it, so gaps are counted only on a topic that has had one matched
-    publisher (``note``'s ``publishers``) all along; once it has had several, their numbers
+    publisher (``note``'s ``publishers``; 0 once it has exited: the messages still queued for
+    us are its numbers, and a gap among them is counted) all along; once it has had several, their numbers
     interleave and a gap cannot be told from another publisher's message, for good: when the
     count reads 1 again (the others exited) their last messages may still be queued, and 52
     false losses of /diagnostics were reported at the end of a run that lost none (a
@@ -191,7 +192,10 @@ class LossCounter:
         or () if none."""
         self.received += 1
         self.shared = self.shared or publishers > 1
-        if not seq or publishers != 1 or self.shared:
+        # publishers 0: the one publisher has exited and its queued messages are drained (the
+        # launcher stops the recorder last): still its numbers, still counted (a gap there
+        # went uncounted: received 1100, lost 0, with 1000 missing)
+        if not seq or publishers > 1 or self.shared:
             self._last = None
             return ()
         last, self._last = self._last, seq
@@ -310,8 +314,10 @@ class RecorderNode(ShellNode):
         own = self._own.get(topic, 0)
         if info.current_count > own and not self.matched.get(topic, 0) > own:
             self.get_logger().debug(f"matched {topic}")
+        before = self.matched.get(topic, 0)
         self.matched[topic] = info.current_count
-        self.loss[topic].restart()
+        if info.current_count > before:  # a new publisher: its numbers start afresh; one that
+            self.loss[topic].restart()   # left changes nothing for the messages still queued
 
     def _on_lost(self, topic, status):
         """DDS's message_lost event (Fast DDS: e.g. samples a KEEP_LAST writer dropped before
