@@ -111,6 +111,21 @@ def test_disarm_from_armed_but_refused_while_balancing():
     r.to(State.HOLDING)
     assert "disarm refused in state holding" in r.step(disarm_request=True).refused
     assert r.step(arm_request=True).refused == "arm refused in state holding: already engaged"
+    # every motors-on state (docs/safety.md rule 9): walking and the category-2 stop too, and
+    # holding at standstill
+    r = Rig()
+    r.to(State.WALKING)
+    out = r.step(disarm_request=True, hands_on=True)
+    assert out.state is State.WALKING and out.motors_enabled and "walking" in out.refused
+    r = Rig()
+    r.to(State.HOLDING)
+    r.steps(10, speed=0.0)  # at standstill
+    out = r.step(disarm_request=True, speed=0.0)
+    assert out.state is State.HOLDING and out.motors_enabled and "holding" in out.refused
+    r.step(estop=True)
+    out = r.step(estop=True, disarm_request=True)
+    assert out.state is State.PROTECTIVE_STOP and out.motors_enabled
+    assert "disarm refused in state protective_stop" in out.refused
 
 
 # ------------------------------------------------------------------ fall
@@ -179,6 +194,10 @@ def test_invalid_pitch_counts_as_stale_imu(pitch):
     r.to(State.BALANCING)
     out = r.step(pitch=pitch)
     assert out.state is State.PROTECTIVE_STOP and not out.motors_enabled
+    assert out.stop_category == 0  # docs/safety.md rule 3: category 0, latched
+    for _ in range(5):  # a valid pitch again does not turn the motors back on
+        out = r.step()
+        assert out.state is State.PROTECTIVE_STOP and not out.motors_enabled
 
 
 # ------------------------------------------------------------------ stale encoders
@@ -351,6 +370,13 @@ def test_every_transition_is_returned_with_its_reason():
                     (State.HOLDING, State.PROTECTIVE_STOP),
                     (State.PROTECTIVE_STOP, State.FALLEN), (State.FALLEN, State.IDLE)]
     assert all(tr.reason for tr in r.log)
+    # a threshold's reason names the value and the threshold (docs/safety.md)
+    reasons = {(tr.from_state, tr.to_state): tr.reason for tr in r.log}
+    assert reasons[(State.PROTECTIVE_STOP, State.FALLEN)] == \
+        "fall: |pitch| 30.0 deg > fall_angle_deg 25"
+    assert reasons[(State.ARMED, State.BALANCING)] == \
+        "upright within engage_angle_deg 5 for 5 samples"
+    assert reasons[(State.WALKING, State.HOLDING)].startswith("hands off for 4 samples")
     assert r.sup.transitions_total == len(r.log)
     assert [tr.t for tr in r.log] == sorted(tr.t for tr in r.log)
 
