@@ -81,3 +81,39 @@ def test_a_start_that_fails_part_way_stops_the_nodes_it_started():
         with g:
             pass
     assert list(g.procs) == ["a"] and _gone(g)
+
+
+def test_a_node_whose_launcher_is_killed_stops_by_itself(tmp_path):
+    """The nodes run in their own sessions, so a launcher killed by SIGKILL (or a closed
+    terminal) cannot stop them: with TWIP_PARENT_PID (set by Graph) a node's spin loop checks
+    its parent (node_tools.parent_watch) and stops once it is gone."""
+    import subprocess
+    node = ("import time; from twip_msgs_py.node_tools import parent_watch; gone = parent_watch()\n"
+            "t0 = time.monotonic()\n"
+            "while not gone() and time.monotonic() - t0 < 30: time.sleep(0.01)\n"
+            "print('stopped', time.monotonic() - t0, flush=True)")
+    launcher = ("import os, subprocess, sys\n"
+                f"env = {{**os.environ, 'TWIP_PARENT_PID': str(os.getpid())}}\n"
+                f"c = subprocess.Popen([sys.executable, '-c', {node!r}], env=env, "
+                f"stdout=open({str(tmp_path / 'out')!r}, 'w'), start_new_session=True)\n"
+                "print(c.pid, flush=True)\n"
+                "os._exit(0)  # as if killed: nothing stops the child")
+    pid = int(subprocess.run([PY, "-c", launcher], capture_output=True, text=True,
+                             timeout=30, check=True).stdout.split()[0])
+    t0 = time.monotonic()
+    while os.path.exists(f"/proc/{pid}") and time.monotonic() - t0 < 10:
+        time.sleep(0.05)
+    alive = os.path.exists(f"/proc/{pid}")
+    if alive:
+        os.kill(pid, signal.SIGKILL)
+    assert not alive, "the orphaned node kept running"
+    out = (tmp_path / "out").read_text().split()
+    assert out[0] == "stopped" and float(out[1]) < 5.0, out
+
+
+def test_without_the_variable_a_node_never_thinks_itself_orphaned(monkeypatch):
+    from twip_msgs_py.node_tools import PARENT_ENV, parent_watch
+    monkeypatch.delenv(PARENT_ENV, raising=False)
+    assert parent_watch()() is False
+    monkeypatch.setenv(PARENT_ENV, str(os.getppid()))
+    assert parent_watch()() is False  # our own parent is alive

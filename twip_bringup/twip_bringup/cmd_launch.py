@@ -242,6 +242,7 @@ def run(args) -> int:
     # ignored (a background job)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
+    signal.signal(signal.SIGHUP, signal.default_int_handler)  # a closed terminal: stop cleanly
     if args.mode is None:  # a person at the keyboard needs real time
         args.mode = L.default_mode(args.scenario)
     check(args)

@@ -243,8 +243,10 @@ class Graph:
         if self.log_dir:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         prio = scheduling(self.env)
+        from twip_msgs_py.node_tools import PARENT_ENV
+        env = {**self.env, PARENT_ENV: str(os.getpid())}  # nodes stop if we are killed
         for spec in self.specs:
-            p = subprocess.Popen(self.argv_for(spec), env=self.env, stdout=subprocess.PIPE,
+            p = subprocess.Popen(self.argv_for(spec), env=env, stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                  start_new_session=True, text=True, bufsize=1,
                                  preexec_fn=prio)

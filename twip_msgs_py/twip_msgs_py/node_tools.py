@@ -602,6 +602,31 @@ def make_executor():
     return rclpy.executors.SingleThreadedExecutor()
 
 
+PARENT_ENV = "TWIP_PARENT_PID"  # set by the launcher for the nodes it starts
+
+
+def parent_watch() -> Callable[[], bool]:
+    """A check, cheap enough for every turn of a spin loop, that is true once the process that
+    started this node with ``TWIP_PARENT_PID`` has gone (this process was re-parented): the
+    launcher was killed (SIGKILL, a closed terminal) and cannot stop its graph any more, whose
+    nodes run in their own sessions. Always false without the variable (`ros2 run`, a launch
+    file): then whoever started the node stops it."""
+    raw = os.environ.get(PARENT_ENV, "")
+    try:
+        parent = int(raw)
+    except ValueError:
+        return lambda: False
+    state = {"next": 0.0, "gone": False}
+
+    def gone() -> bool:
+        now = time.monotonic()
+        if now >= state["next"]:
+            state["next"] = now + 0.25
+            state["gone"] = os.getppid() != parent
+        return state["gone"]
+    return gone
+
+
 def run_node(factory: Callable[[], ShellNode], args=None) -> int:
     """main() of every node: init, build (config errors exit 2 with the reason), spin, shut down.
 
@@ -635,8 +660,13 @@ def run_node(factory: Callable[[], ShellNode], args=None) -> int:
         executor = make_executor()
         executor.add_node(node)
         quiet_gc()
+        orphaned = parent_watch()
         while not stop and not getattr(node, "done", False):
             executor.spin_once(timeout_sec=0.05)
+            if orphaned():
+                node.get_logger().warning("the launcher that started this node is gone: "
+                                          "stopping")
+                break
     finally:
         if node is not None:
             progress["name"] = node.get_name()

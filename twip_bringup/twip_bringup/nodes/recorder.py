@@ -420,8 +420,10 @@ def main(argv=None) -> int:
         return 2
     ex = rclpy.executors.SingleThreadedExecutor()
     ex.add_node(rec)
+    from twip_msgs_py.node_tools import parent_watch
+    orphaned = parent_watch()
     try:
-        while not stop:
+        while not stop and not orphaned():  # a killed launcher: close the bag, then exit
             ex.spin_once(timeout_sec=0.1)
         # drain: take what is queued until DRAIN_QUIET_S pass without a message published
         # before the stop, at most DRAIN_S: a lockstep run can leave the recorder seconds
