@@ -103,6 +103,16 @@ def _file_order(bag):
                 for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
 
 
+def _truncated_copy(bag, work, frac):
+    """A copy of ``bag`` in ``work`` whose .mcap is cut to ``frac`` of its size (a killed
+    recorder's torn tail); returns the .mcap's path."""
+    shutil.copytree(bag, work)
+    path = reindex.mcap_path(work)
+    with open(path, "r+b") as f:
+        f.truncate(int(path.stat().st_size * frac))
+    return path
+
+
 def test_truncated_anywhere_recovers_a_prefix(complete_bag, tmp_path):
     full = _file_order(complete_bag)
     with Reader(complete_bag) as r:
@@ -204,10 +214,7 @@ def test_a_reader_stopped_by_sigterm_leaves_no_recovered_copy(complete_bag, tmp_
     import signal
     import time
     work = tmp_path / "cut"
-    shutil.copytree(complete_bag, work)
-    path = reindex.mcap_path(work)
-    with open(path, "r+b") as f:
-        f.truncate(int(path.stat().st_size * 0.6))
+    _truncated_copy(complete_bag, work, 0.6)
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     proc = subprocess.Popen([PY, "-m", "twip_bringup.cli", "replay", str(work), "--rate", "0.05"],
@@ -273,10 +280,7 @@ def test_a_damaged_chunk_is_skipped_the_chunks_after_it_kept_and_the_original_to
 
 def test_an_unreadable_metadata_yaml_is_kept_before_a_new_one_is_written(complete_bag, tmp_path):
     work = tmp_path / "meta"
-    shutil.copytree(complete_bag, work)
-    path = reindex.mcap_path(work)
-    with open(path, "r+b") as f:
-        f.truncate(int(path.stat().st_size * 0.5))  # a torn tail only: no copy of the .mcap
+    _truncated_copy(complete_bag, work, 0.5)  # a torn tail only: no copy of the .mcap
     with open(work / "metadata.yaml", "ab") as f:
         f.write(b"# \xff\n")  # not UTF-8: it held the recorder's run info (custom_data)
     old = (work / "metadata.yaml").read_bytes()
@@ -289,10 +293,7 @@ def test_an_unreadable_metadata_yaml_is_kept_before_a_new_one_is_written(complet
 
 def test_reindex_of_the_mcap_file_refreshes_its_folder_s_metadata(complete_bag, tmp_path):
     work = tmp_path / "file"
-    shutil.copytree(complete_bag, work)
-    path = reindex.mcap_path(work)
-    with open(path, "r+b") as f:
-        f.truncate(int(path.stat().st_size * 0.4))
+    path = _truncated_copy(complete_bag, work, 0.4)
     rep = reindex.reindex(path)  # the file, not the folder
     assert _count(work) == rep.messages == len(_file_order(work)) > 0
 
@@ -317,10 +318,7 @@ def test_a_metadata_yaml_of_the_wrong_shape_is_named(tmp_path, info, words):
 def test_the_tools_take_a_bag_whose_metadata_yaml_has_the_wrong_shape(complete_bag, tmp_path):
     # were tracebacks (TypeError, AttributeError) in bag info, reindex and analyze
     work = tmp_path / "shape"
-    shutil.copytree(complete_bag, work)
-    path = reindex.mcap_path(work)
-    with open(path, "r+b") as f:
-        f.truncate(int(path.stat().st_size * 0.5))
+    path = _truncated_copy(complete_bag, work, 0.5)
     bad = "rosbag2_bagfile_information: {relative_file_paths: [bag_0.mcap], custom_data: [1]}\n"
     (work / "metadata.yaml").write_text(bad)
     for argv in (["bag", "info", work], ["analyze", work, "--source", "truth"]):

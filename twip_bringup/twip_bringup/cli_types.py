@@ -241,7 +241,6 @@ def output_file(text: str) -> OutputPath:
     return OutputPath(str(p))
 
 
-@_path_errors
 def image_file(text: str) -> OutputPath:
     """output_file whose suffix is an image format matplotlib writes (it would otherwise fail
     after the computation, or append '.png' to a name without suffix, so the printed path

@@ -245,7 +245,6 @@ def run(args) -> int:
     signal.signal(signal.SIGHUP, signal.default_int_handler)  # a closed terminal: stop cleanly
     if args.mode is None:  # a person at the keyboard needs real time
         args.mode = L.default_mode(args.scenario)
-    check(args)
     faults = args.faults.text if args.faults else ""
     tmp = None
     if args.record:

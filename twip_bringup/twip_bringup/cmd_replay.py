@@ -153,7 +153,7 @@ def add_parser(sub):
                    help="--timing stamp: when the stamps form several time bases (e.g. "
                         "wall-clock stamps among sim-time ones), replay only the one with the "
                         "most messages instead of refusing (exit 2)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, check=check)
 
 
 def _resolve(bag_topics: dict, wanted) -> list:
@@ -261,12 +261,16 @@ def _stamped(reader, names):
     return None if bad else pairs
 
 
+def check(args) -> None:
+    """Checks across options, run by cli.main before any work."""
+    from twip_bringup.cli_types import UsageError
+    if args.skip_other_time_bases and args.timing != "stamp":
+        raise UsageError("--skip-other-time-bases needs --timing stamp (receive times are one "
+                           "time base)")
+
+
 def run(args) -> int:
     from twip_bringup.bag.reader import BagReader, msg_class
-    if getattr(args, "skip_other_time_bases", False) and args.timing != "stamp":
-        print("twip replay: --skip-other-time-bases needs --timing stamp (receive times are "
-              "one time base)", file=sys.stderr)
-        return 2
     try:
         r = BagReader(args.bag)
     except (FileNotFoundError, ValueError) as e:  # a bag that cannot be read: a runtime failure

@@ -50,21 +50,15 @@ def run(args) -> int:
                   f"{', '.join(f'{v:g}' for v in dup)}", file=sys.stderr)
             return 2
     sets = (list(offline.paper_outer_loop_sets()) if args.paper_outer_loops else []) + args.set
-    try:  # refused before the announcement of the work, in one line
-        from twip_sim.params import load_plant_params
-        offline.parse_sets(sets, no_noise=args.no_noise)
-        load_plant_params(args.params)
-    except ValueError as e:
-        print(f"twip sweep: {e}", file=sys.stderr)
-        return 2
     n = len(args.balance_points) * len(args.seeds)
-    print(f"twip sweep: the grid x {len(args.balance_points)} balance point(s) x "
-          f"{len(args.seeds)} seed(s) through position_hold ({n} batch run(s); ~3-5 s each "
-          "here)", file=sys.stderr)
-    try:
+    try:  # a bad --set or --params is refused before this announcement, in one line
         out = sweep.run(args.params, tuple(args.balance_points), tuple(args.seeds),
                         limit=args.limit, noise=False if args.no_noise else None,
                         hist_path=args.hist or None, sets=sets,
+                        announce_start=lambda: print(
+                            f"twip sweep: the grid x {len(args.balance_points)} balance point(s)"
+                            f" x {len(args.seeds)} seed(s) through position_hold ({n} batch "
+                            "run(s); ~3-5 s each here)", file=sys.stderr),
                         announce_compile=lambda: print(
                             "twip sweep: compiling the plant kernel first (a new venv or a "
                             "changed _kernel.py: a few seconds, once; numba caches it) ...",

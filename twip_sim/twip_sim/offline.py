@@ -77,6 +77,7 @@ def parse_sets(items, no_noise: bool = False) -> tuple:
     from twip_control.cores.config import NODES
     from twip_msgs_py.units import out_of_range
     design, control, sim = {}, {}, {}
+    defaults = []  # config/control.yaml, read once for every control key checked
     for item in items or ():
         key, sep, raw = item.partition("=")
         parts = key.strip().split(".")
@@ -104,20 +105,22 @@ def parse_sets(items, no_noise: bool = False) -> tuple:
             raise ValueError(f"--set {item!r}: unknown section {parts[0]!r}; use design, "
                              f"plant_sim or one of {list(NODES)}")
         if tgt is control:
-            _check_control_key(item, parts, value)
+            if not defaults:
+                from twip_control.cores.config import load_control_config
+                defaults.append(load_control_config())
+            _check_control_key(defaults[0], item, parts, value)
         for p in path[:-1]:
             tgt = tgt.setdefault(p, {})
         tgt[path[-1]] = value
     return design or None, control or None, sim or None
 
 
-def _check_control_key(item: str, parts: list, value) -> None:
+def _check_control_key(defaults: dict, item: str, parts: list, value) -> None:
     """A control override must name a key of config/control.yaml (an unknown one, e.g.
     ``imu_driver.pitch_offset_deg`` for ``imu_driver.devices.imu.pitch_offset_deg``, changed
     nothing while the run's JSON listed it) and carry a value of that key's kind (a bool is
-    not a count, a word is not a number)."""
-    from twip_control.cores.config import load_control_config
-    node = load_control_config()[parts[0]]
+    not a count, a word is not a number). ``defaults``: load_control_config()."""
+    node = defaults[parts[0]]
     where = parts[0]
     for k in parts[1:-1]:
         node = node.get(k) if isinstance(node, dict) else None

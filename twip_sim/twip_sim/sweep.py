@@ -37,13 +37,14 @@ def grid(base, cfg=None):
 
 def run(params="paper", balance_points_deg=(0.0, 1.0), seeds=(0,), scenario="position_hold",
         limit: int | None = None, noise=None, hist_path=None, sets=(),
-        announce_compile=None) -> dict:
+        announce_compile=None, announce_start=None) -> dict:
     """The sweep summary: {plants, runs, balanced, settled, worst, wall_s, ...}.
 
     ``balanced`` / ``settled`` count plants that balanced / settled in all their runs (every
     balance point and seed); ``balanced_runs`` / ``settled_runs`` count runs. ``wall_s`` leaves
     out ``kernel_load_s``, loading the compiled plant kernel (the first time in a new venv,
-    compiling it: a few seconds here, once); ``announce_compile()`` is called before a compile.
+    compiling it: a few seconds here, once); ``announce_compile()`` is called before a compile,
+    ``announce_start()`` once the parameter set and ``sets`` are known to be good.
     """
     from .params import load_plant_params
     t0 = time.perf_counter()
@@ -59,7 +60,9 @@ def run(params="paper", balance_points_deg=(0.0, 1.0), seeds=(0,), scenario="pos
     # one noise stream per plant and seed, shared by its balance-point offsets (common random
     # numbers: the offsets are compared on the same noise)
     run_seeds = [int(1_000_003 * c[1] + i) for c in combos for i in idx]
-    design, control, sim = offline.parse_sets(sets)  # a bad --set is refused before a compile
+    design, control, sim = offline.parse_sets(sets, no_noise=noise is False)  # before a compile
+    if announce_start is not None:
+        announce_start()
     load_s = load_kernel(parallel=uses_parallel(len(run_seeds)), announce=announce_compile)
     rec = offline.run_batch(scenario, batch, run_seeds, bps, noise=noise, design_cfg=design,
                             control_overrides=control, sim_overrides=sim)

@@ -92,6 +92,14 @@ def in_use(path) -> bool:
         return True
 
 
+def _listed_files(folder: pathlib.Path) -> Optional[list]:
+    """The file names a folder's metadata.yaml lists (None: no readable list)."""
+    try:
+        return [pathlib.PurePath(n).name for n in md.read(folder)["relative_file_paths"]]
+    except (FileNotFoundError, ValueError, KeyError):
+        return None
+
+
 def mcap_path(bag) -> pathlib.Path:
     """The .mcap file of a bag folder (from its metadata.yaml, else the only *.mcap) or file."""
     p = pathlib.Path(bag)
@@ -99,12 +107,9 @@ def mcap_path(bag) -> pathlib.Path:
         return p
     if not p.is_dir():
         raise FileNotFoundError(f"no bag at {p}")
-    try:
-        names = md.read(p)["relative_file_paths"]
-    except (FileNotFoundError, ValueError, KeyError):
-        names = None
+    names = _listed_files(p)
     if names is not None:
-        listed = [p / pathlib.PurePath(n).name for n in names]
+        listed = [p / n for n in names]
         cands = [c for c in listed if c.is_file()]
         if len(cands) != 1:
             there = sorted(c.name for c in p.glob("*.mcap"))
@@ -123,14 +128,9 @@ def mcap_path(bag) -> pathlib.Path:
 def bag_folder(bag, path: pathlib.Path) -> Optional[pathlib.Path]:
     """The folder whose metadata.yaml describes ``path``: ``bag`` itself when it is a folder, or
     the file's own folder when its metadata.yaml lists the file (``reindex bag/bag_0.mcap``)."""
-    b = pathlib.Path(bag)
-    if b.is_dir():
+    if pathlib.Path(bag).is_dir():
         return path.parent
-    try:
-        names = md.read(path.parent)["relative_file_paths"]
-    except (FileNotFoundError, ValueError, KeyError):
-        return None
-    return path.parent if path.name in {pathlib.PurePath(n).name for n in names} else None
+    return path.parent if path.name in (_listed_files(path.parent) or ()) else None
 
 
 def _footer(path) -> Optional[int]:
@@ -263,7 +263,7 @@ def _reindex(bag, path: pathlib.Path, force: bool,
 
     tmp = out.with_name(out.name + ".reindex")
     try:
-        report = _write(records, path, out, tmp, old_meta, len(data) - end, skipped)
+        report, meta_text = _write(records, path, out, tmp, old_meta, len(data) - end, skipped)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -274,13 +274,12 @@ def _reindex(bag, path: pathlib.Path, force: bool,
         dest_meta = out.parent / "metadata.yaml"
         if meta_unreadable and dest is None:
             report.kept.append(_keep_original(dest_meta))
-        md.write_atomic(dest_meta, report.meta_text)
+        md.write_atomic(dest_meta, meta_text)
     return report
 
 
-def _write(records, path, out, tmp, old_meta, bytes_dropped, skipped) -> ReindexReport:
-    """Write the recovered MCAP into ``tmp`` (fsynced); the report carries metadata.yaml's
-    new text (``meta_text``)."""
+def _write(records, path, out, tmp, old_meta, bytes_dropped, skipped) -> tuple:
+    """Write the recovered MCAP into ``tmp`` (fsynced); (its report, metadata.yaml's text)."""
     f = open(tmp, "wb")
     w = Writer(f, compression=CompressionType.NONE)
     header = next((r for r in records if isinstance(r, Header)), None)
@@ -349,5 +348,4 @@ def _write(records, path, out, tmp, old_meta, bytes_dropped, skipped) -> Reindex
     f.close()
     report = ReindexReport(out, False, n, bytes_dropped,
                            {k: v.message_count for k, v in topics.items()}, list(skipped))
-    report.meta_text = md.dump(meta)
-    return report
+    return report, md.dump(meta)

@@ -104,8 +104,8 @@ def volts_to_mv(name: str, volts: float) -> int:
         raise ValueError(f"{name}={volts!r}: not a number of volts")
     try:
         v = float(volts)
-    except OverflowError:
-        raise ValueError(f"{name}={volts!r} V is not finite within +-{VOLTAGE_LIMIT} V") from None
+    except OverflowError:  # an integer beyond any float: refused below like an infinite one
+        v = math.inf
     if not math.isfinite(v) or abs(v) > VOLTAGE_LIMIT:
         raise ValueError(f"{name}={volts!r} V is not finite within +-{VOLTAGE_LIMIT} V")
     return int(round(v / MILLIVOLT))
