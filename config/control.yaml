@@ -58,6 +58,8 @@ cascade:
     position:
       speed_limit_mps: 0.3         # |V_ref| <= 0.3 m/s, Section 4.2
       walk_speed_limit_mps: 0.5    # walk mode (v_ff != 0) limit; deviation documented in position.py
+      walk_backward_limit_mps: 0.2 # walk mode limit backwards, towards the walker
+                                   # (= handrail_intent walk_backward_limit_mps)
       max_walk_error_m: 0.1        # hold point may lead/trail the robot by this much while walking
       stop_decel_mps2: 0.35        # after a walk the hold point moves ahead to where the robot
                                    # stops at this deceleration (0 = off; cores/position.py): about

@@ -189,6 +189,43 @@ def test_position_loop_hold_feedforward_and_walk_clamp():
     assert w.p_ref == pytest.approx(0.1) and vr == 0.4 + 0.09 * 0.1
 
 
+def test_walking_backwards_the_position_loop_never_asks_for_more_than_the_backward_limit():
+    # cores/position.py: pulling the handrail brings the robot towards the walker; a robot that
+    # lags the hold point must not catch up faster than walk_backward_limit_mps (0.2 m/s), while
+    # forwards the walk limit (0.5 m/s) and when holding the paper's 0.3 m/s still apply
+    pl = PositionLoop(0.5, 0.025, 0.3, 0.5, 0.1, walk_backward_limit_mps=0.2)
+    pl.step(0.0)
+    refs = [pl.step(0.0, v_ff=-0.2) for _ in range(100)]  # robot stuck: hold point 0.1 m behind
+    assert pl.p_ref == pytest.approx(-0.1)
+    assert min(refs) == -0.2  # -0.2 + 0.5 x -0.1 = -0.25 before
+    # without it the limit is symmetric: -0.2 + 0.5 (-0.2 x 0.025) on the first step
+    assert PositionLoop(0.5, 0.025, 0.3, 0.5, 0.1).step(0.0, v_ff=-0.2) == pytest.approx(-0.2025)
+    fw = PositionLoop(2.0, 0.025, 0.3, 0.5, 0.1, walk_backward_limit_mps=0.2)
+    fw.step(0.0)
+    assert [fw.step(0.0, v_ff=0.45) for _ in range(100)][-1] == 0.5
+    hold = PositionLoop(2.0, 0.025, 0.3, 0.5, 0.1, walk_backward_limit_mps=0.2)
+    hold.step(0.0)
+    assert hold.step(1.0) == -0.3  # holding: the paper's symmetric 0.3 m/s
+    # the batch form gives each plant the same
+    pb = PositionLoop(0.5, 0.025, 0.3, 0.5, 0.1, batch=3, walk_backward_limit_mps=0.2)
+    pb.step(np.zeros(3))
+    for _ in range(100):
+        u = pb.step(np.zeros(3), v_ff=np.array([-0.2, 0.4, 0.0]))
+    assert u.tolist() == [-0.2, pytest.approx(0.45), 0.0]
+    hb = PositionLoop(2.0, 0.025, 0.3, 0.5, 0.1, batch=2, walk_backward_limit_mps=0.2)
+    hb.step(np.zeros(2))
+    assert hb.step(np.array([1.0, -1.0])).tolist() == [-0.3, 0.3]
+    # from config: the key is required and positive
+    pos = dict(speed_limit_mps=0.3, walk_speed_limit_mps=0.5, max_walk_error_m=0.1,
+               stop_decel_mps2=0.35)
+    with pytest.raises(ValueError, match="walk_backward_limit_mps"):
+        PositionLoop.from_params(pos, 0.5, 0.025)
+    with pytest.raises(ValueError, match="walk_backward_limit_mps"):
+        PositionLoop.from_params(dict(pos, walk_backward_limit_mps=0.0), 0.5, 0.025)
+    assert PositionLoop.from_params(dict(pos, walk_backward_limit_mps=0.2), 0.5,
+                                    0.025).v_walk_back == 0.2
+
+
 def test_position_loop_moves_the_hold_point_to_where_the_robot_can_stop():
     # cores/position.py: after a walk the hold point moves ahead to p + v |v| / (2 a) while the
     # robot still moves in the walk's direction, never back

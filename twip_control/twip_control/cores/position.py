@@ -9,9 +9,11 @@ lag a pure P loop would need (0.4 m/s through C_p = 0.09 would need 4.4 m of err
 command stops the robot holds where it can stop (below). e_p is an extra position offset (m)
 added to the error (0 in walk-assist and go-to; kept for callers that command a position step).
 
-Walk mode: while v_ff != 0 the speed limit is ``walk_speed_limit_mps`` (default 0.5 m/s, a
-documented deviation: the paper's 0.3 m/s limit would cap its own 0.4 m/s walking speed), and the
-hold point may lead or trail the robot by at most ``max_walk_error_m`` (anti-windup of p_ref when
+Walk mode: while v_ff != 0 the speed limit is ``walk_speed_limit_mps`` forwards (default 0.5 m/s,
+a documented deviation: the paper's 0.3 m/s limit would cap its own 0.4 m/s walking speed) and
+``walk_backward_limit_mps`` backwards (default 0.2 m/s, the handrail intent's limit for pulling:
+the robot then comes towards the walker, and catching up with a hold point that trails it must not
+make it come faster than the walker may pull it), and the hold point may lead or trail the robot by at most ``max_walk_error_m`` (anti-windup of p_ref when
 the robot cannot follow). With v_ff == 0 (holding, or the user let go) the paper's limit applies.
 
 Stopping after a walk (not in the paper): when the command returns to 0 the robot is still moving,
@@ -33,16 +35,21 @@ import numpy as np
 
 from ._util import check_keys, is_batch, number, sat, where
 
-KEYS = ("speed_limit_mps", "walk_speed_limit_mps", "max_walk_error_m", "stop_decel_mps2")
+KEYS = ("speed_limit_mps", "walk_speed_limit_mps", "walk_backward_limit_mps", "max_walk_error_m",
+        "stop_decel_mps2")
 STOPPED_MPS = 0.02  # the stop after a walk is over below this speed in the walk's direction
 
 
 class PositionLoop:
     def __init__(self, kp: float, dt: float, speed_limit_mps: float = 0.3,
                  walk_speed_limit_mps: float = 0.5, max_walk_error_m: float = 0.1,
-                 batch: int | None = None, stop_decel_mps2: float = 0.0):
+                 batch: int | None = None, stop_decel_mps2: float = 0.0,
+                 walk_backward_limit_mps: float | None = None):
         self.kp, self.dt = float(kp), float(dt)
         self.v_lim, self.v_walk = float(speed_limit_mps), float(walk_speed_limit_mps)
+        # None: the forward limit (symmetric)
+        self.v_walk_back = self.v_walk if walk_backward_limit_mps is None \
+            else float(walk_backward_limit_mps)
         self.e_max = float(max_walk_error_m)
         self.stop_decel = float(stop_decel_mps2)
         self.batch = batch
@@ -56,7 +63,8 @@ class PositionLoop:
         return cls(kp, dt, number(params, "speed_limit_mps", w, 0, lo_open=True),
                    number(params, "walk_speed_limit_mps", w, 0, lo_open=True),
                    number(params, "max_walk_error_m", w, 0, lo_open=True), batch,
-                   number(params, "stop_decel_mps2", w, 0, 100))
+                   number(params, "stop_decel_mps2", w, 0, 100),
+                   number(params, "walk_backward_limit_mps", w, 0, lo_open=True))
 
     def reset(self, batch="keep") -> None:
         if batch != "keep":
@@ -73,8 +81,9 @@ class PositionLoop:
         if not (is_batch(p) or is_batch(v_ff) or is_batch(v) or is_batch(follow_stop)):
             p_ref = self.p_ref + v_ff * self.dt  # one plant: plain floats
             lim = self.v_lim
+            low = -lim
             if v_ff != 0.0:
-                lim = self.v_walk
+                lim, low = self.v_walk, -self.v_walk_back
                 lo, hi = p - self.e_max, p + self.e_max
                 p_ref = lo if p_ref < lo else (hi if p_ref > hi else p_ref)
                 self.stop_dir = (1.0 if v_ff > 0.0 else -1.0) if a2 > 0.0 else 0.0
@@ -88,7 +97,7 @@ class PositionLoop:
                     self.stop_dir = 0.0
             self.p_ref = p_ref
             u = v_ff + self.kp * (p_ref - p + e_p)
-            return -lim if u < -lim else (lim if u > lim else u)
+            return low if u < low else (lim if u > lim else u)
         walking = np.asarray(v_ff) != 0.0
         p_ref = self.p_ref + v_ff * self.dt
         lo, hi = p - self.e_max, p + self.e_max
@@ -103,4 +112,5 @@ class PositionLoop:
             self.stop_dir = d
         self.p_ref = p_ref
         lim = where(walking, self.v_walk, self.v_lim)
-        return sat(v_ff + self.kp * (p_ref - p + e_p), lim)
+        low = where(walking, -self.v_walk_back, -self.v_lim)
+        return sat(v_ff + self.kp * (p_ref - p + e_p), lim, low)
