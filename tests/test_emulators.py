@@ -107,12 +107,15 @@ def test_mcu_callback_estop_and_rx_error_count():
         cmd = mp.encode_motor_cmd(mp.MotorCommand(seq=0, sample=3, v_left=1.0, v_right=2.0))
         bad = bytearray(mp.encode_motor_cmd(mp.MotorCommand(1, 4, 9.0, 9.0)))
         bad[9] ^= 0xFF
-        port.write(cmd + bytes(bad))
+        reserved = mp.encode_frame(mp.MSG_MOTOR_CMD, 2,  # a reserved flag bit: not applied
+                                   mp.MOTOR_CMD_PAYLOAD.pack(5, 9000, 9000, 0x81))
+        port.write(cmd + bytes(bad) + reserved)
         end = time.monotonic() + 1.0
         while not got and time.monotonic() < end:
             time.sleep(0.002)
         assert [c.sample for c in got] == [3]  # the corrupted one was not applied
-        while emu.parser.counters.crc_errors < 1 and time.monotonic() < end:
+        while (emu.parser.counters.crc_errors < 1 or emu.parser.counters.range_errors < 1) \
+                and time.monotonic() < end:
             time.sleep(0.002)
         assert emu.applied_voltages() == (1.0, 2.0)
         inputs["v"] = McuInputs(enc_left=5, estop=True)
@@ -123,7 +126,7 @@ def test_mcu_callback_estop_and_rx_error_count():
             frames = parser.feed(port.read(64))
         f = frames[0]
         assert f.status & mp.STATUS_ESTOP and not f.status & mp.STATUS_MOTORS_ENABLED
-        assert f.rx_errors == 1 and f.last_cmd_sample == 3 and f.enc_left == 5
+        assert f.rx_errors == 2 and f.last_cmd_sample == 3 and f.enc_left == 5
     finally:
         port.close()
         emu.stop()

@@ -174,6 +174,18 @@ def test_an_intact_frame_with_a_field_out_of_its_range_is_dropped():
     assert [m.seq for m in mp.FrameParser().feed(bad)] == []
 
 
+def test_a_motor_command_with_reserved_flag_bits_is_dropped():
+    # docs/protocol.md: MOTOR_CMD flags bits 1-7 are reserved; a frame with one set means
+    # something this firmware does not know, so it is not applied (the watchdog then acts)
+    def cmd(seq, flags):
+        return mp.encode_frame(mp.MSG_MOTOR_CMD, seq,
+                               mp.MOTOR_CMD_PAYLOAD.pack(seq, 1000, -1000, flags))
+    p = mp.FrameParser()
+    out = p.feed(cmd(0, 0x03) + cmd(1, 0x80) + cmd(2, 0x01) + cmd(3, 0x00))
+    assert [(m.seq, m.enable) for m in out] == [(2, True), (3, False)]
+    assert p.counters.range_errors == 2 and p.counters.crc_errors == 0
+
+
 def test_a_corrupted_length_byte_costs_only_its_own_frame():
     f7 = bytearray(mp.encode_sensors(sensors(7)))
     f7[4] = 0x40  # the length field: 64 (<= MAX_PAYLOAD) instead of 23

@@ -123,7 +123,8 @@ class McuEmulator(PtyDevice):
                       | (0 if wd else mp.STATUS_WATCHDOG_TRIPPED)
                       | (mp.STATUS_ESTOP if s.estop else 0))
             pc = self.parser.counters
-            rx_err = (pc.crc_errors + pc.length_errors + pc.version_errors) & 0xFFFF
+            rx_err = (pc.crc_errors + pc.length_errors + pc.version_errors + pc.type_errors
+                      + pc.range_errors) & 0xFFFF
             frame = mp.encode_sensors(mp.SensorFrame(
                 seq=self._seq, mcu_time_us=int((now - self._boot) * 1e6) & 0xFFFFFFFF,
                 enc_left=s.enc_left, enc_right=s.enc_right, fsr_left=s.fsr_left,

@@ -48,6 +48,7 @@ STATUS_WATCHDOG_TRIPPED = 0x02  # no valid MOTOR_CMD within the firmware watchdo
 STATUS_ESTOP = 0x04  # the hardware e-stop input is asserted
 # MOTOR_CMD.flags bits
 FLAG_ENABLE = 0x01  # drive the motors; clear = outputs zero (coast)
+FLAGS_KNOWN = FLAG_ENABLE  # the other bits are reserved: a frame with one set is dropped
 
 MILLIVOLT = 1e-3
 VOLTAGE_LIMIT = 32.767  # int16 millivolts; the real limit is the mixer's saturation
@@ -175,8 +176,9 @@ REORDER_WINDOW = 16  # a frame this many or fewer behind the last one is stale, 
 STATUS_KNOWN = STATUS_MOTORS_ENABLED | STATUS_WATCHDOG_TRIPPED | STATUS_ESTOP
 
 
-def _out_of_range(msg) -> Optional[str]:
-    """What is outside the documented range of an intact frame (docs/protocol.md), else None."""
+def _out_of_range(msg, payload: bytes) -> Optional[str]:
+    """What is outside the documented range of an intact frame (docs/protocol.md), else None.
+    ``payload`` is the frame's payload, for the fields the decoded message does not keep."""
     if isinstance(msg, SensorFrame):  # encoder counts: any int32 (cores/encoder.py checks)
         for name in ("fsr_left", "fsr_right"):
             if getattr(msg, name) > FSR_MAX:
@@ -187,6 +189,9 @@ def _out_of_range(msg) -> Optional[str]:
         for name in ("v_left", "v_right"):
             if abs(getattr(msg, name)) > VOLTAGE_LIMIT + 1e-9:
                 return f"{name}={getattr(msg, name):g} V beyond +-{VOLTAGE_LIMIT} V"
+        flags = payload[MOTOR_CMD_PAYLOAD.size - 1]
+        if flags & ~FLAGS_KNOWN:  # a newer host's meaning this firmware would not honour
+            return f"flags=0x{flags:02x}: reserved bits set"
     return None
 
 
@@ -258,7 +263,7 @@ class FrameParser:
             if msg is None:
                 c.length_errors += 1
                 continue
-            if _out_of_range(msg) is not None:
+            if _out_of_range(msg, payload) is not None:
                 c.range_errors += 1
                 continue
             last = self._last_seq.get(msg_type)
