@@ -18,6 +18,13 @@ BAD_VALUES = [
     (["sim", "--scenario", "balance", "--seed", str(2**31)], "--seed", str(2**31)),
     (["sim", "--scenario", "balance", "--balance-point", "nan"], "--balance-point", "nan"),
     (["sim", "--scenario", "balance", "--balance-point", "45"], "--balance-point", "45"),
+    # a value with an exponent, -inf, -nan reach the option's own check ("expected one
+    # argument" before: argparse took them for options)
+    (["sim", "--scenario", "balance", "--balance-point", "-inf"], "--balance-point", "-inf"),
+    (["sim", "--scenario", "balance", "--balance-point", "-4.5e1"], "--balance-point",
+     "-4.5e1"),
+    (["sim", "--scenario", "balance", "--seed", "-1e1"], "--seed", "-1e1"),
+    (["analyze", "{tmp}", "--psi-target", "-nan"], "--psi-target", "-nan"),
     (["sweep", "--limit", "-1"], "--limit", "-1"),
     (["sweep", "--limit", "0"], "--limit", "0"),
     (["sweep", "--seeds", "0", "-5"], "--seeds", "-5"),
@@ -63,6 +70,19 @@ def test_out_of_range_values_are_refused_naming_option_and_value(argv, option, v
     assert rc == 2, err
     assert option in err and value in err, err
     assert "Traceback" not in err
+
+
+def test_negative_numbers_with_an_exponent_are_values_not_options():
+    from twip_bringup.cli import build_parser, join_negative_numbers
+    assert join_negative_numbers(["sim", "--balance-point", "-1e-1", "--seed", "3"]) == [
+        "sim", "--balance-point=-1e-1", "--seed", "3"]
+    # an option after an option, an option with its value attached, anything after "--"
+    for argv in (["sweep", "--json", "--limit", "3"], ["sim", "--balance-point=-1e1"],
+                 ["replay", "--", "--rate", "-1e1"]):
+        assert join_negative_numbers(argv) == argv
+    args = build_parser().parse_args(join_negative_numbers(
+        ["sim", "--scenario", "balance", "--balance-point", "-2.5e-1"]))
+    assert args.balance_point == -0.25
 
 
 def test_launch_refuses_a_bad_fault_program_naming_the_field(tmp_path, capsys):

@@ -47,13 +47,34 @@ def _stdout_closed() -> bool:
         return False
 
 
+def join_negative_numbers(argv):
+    """``--opt -1e1`` -> ``--opt=-1e1``: argparse reads a value that starts with "-" as an
+    option unless it looks like -1 or -1.5, so an exponent, -inf or -nan after an option gave
+    "expected one argument" instead of the option's own check of the value. Long options only;
+    nothing after ``--`` is touched."""
+    out = []
+    for tok in argv:
+        if out and tok.startswith("-") and out[-1].startswith("--") and out[-1] != "--" \
+                and "=" not in out[-1] and "--" not in out:
+            try:
+                float(tok)
+            except ValueError:
+                pass
+            else:
+                out[-1] = f"{out[-1]}={tok}"
+                continue
+        out.append(tok)
+    return out
+
+
 def main(argv=None) -> int:
     """Parse, create the missing output folders, run; the exit status follows
     twip_bringup.cli_types (2: input refused, 1: runtime failure, 130: interrupted)."""
     from twip_bringup import cli_types
     # DDS discovery stays on this machine unless the user opted in (see docs/deployment.md).
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(join_negative_numbers(sys.argv[1:] if argv is None
+                                                          else list(argv)))
     prog = f"twip {args.command}"
     import signal
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
