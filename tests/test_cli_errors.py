@@ -73,16 +73,15 @@ def test_out_of_range_values_are_refused_naming_option_and_value(argv, option, v
 
 
 def test_negative_numbers_with_an_exponent_are_values_not_options():
-    from twip_bringup.cli import build_parser, join_negative_numbers
-    assert join_negative_numbers(["sim", "--balance-point", "-1e-1", "--seed", "3"]) == [
-        "sim", "--balance-point=-1e-1", "--seed", "3"]
-    # an option after an option, an option with its value attached, anything after "--"
-    for argv in (["sweep", "--json", "--limit", "3"], ["sim", "--balance-point=-1e1"],
-                 ["replay", "--", "--rate", "-1e1"]):
-        assert join_negative_numbers(argv) == argv
-    args = build_parser().parse_args(join_negative_numbers(
-        ["sim", "--scenario", "balance", "--balance-point", "-2.5e-1"]))
+    from twip_bringup.cli import build_parser
+    p = build_parser()
+    args = p.parse_args(["sim", "--scenario", "balance", "--balance-point", "-2.5e-1"])
     assert args.balance_point == -0.25
+    # an option taking several values, and a nested subcommand's parser
+    args = p.parse_args(["sweep", "--balance-points", "-1e-1", "-.5", "0.5", "--limit", "2"])
+    assert args.balance_points == [-0.1, -0.5, 0.5] and args.limit == 2
+    args = p.parse_args(["devices", "emulate", "--pitch-deg", "-1E1"])
+    assert args.pitch_deg == -10.0
 
 
 def test_launch_refuses_a_bad_fault_program_naming_the_field(tmp_path, capsys):

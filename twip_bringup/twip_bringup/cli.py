@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 
 # module paths of the subcommands, in the order `twip --help` lists them
@@ -27,8 +28,24 @@ SUBCOMMANDS = [
 ]
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse reads a value that starts with "-" as an option unless it looks like -1 or -1.5,
+    so ``--balance-point -1e1``, ``-inf`` or ``-nan`` gave "expected one argument" instead of the
+    option's own check of the value. This parser (and the subcommands' parsers, which argparse
+    makes of the same class) takes those for numbers too. It sets argparse's matcher attribute,
+    which is not public API (Python 3.13 widened the same matcher to any "-" and a digit); no
+    option of ours looks like a negative number, so none is shadowed."""
+
+    NEGATIVE_NUMBER = re.compile(
+        r"^-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = self.NEGATIVE_NUMBER
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="twip", description="Walk-assist TWIP robot: design, simulate, launch, analyze.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for mod in SUBCOMMANDS:
@@ -47,34 +64,13 @@ def _stdout_closed() -> bool:
         return False
 
 
-def join_negative_numbers(argv):
-    """``--opt -1e1`` -> ``--opt=-1e1``: argparse reads a value that starts with "-" as an
-    option unless it looks like -1 or -1.5, so an exponent, -inf or -nan after an option gave
-    "expected one argument" instead of the option's own check of the value. Long options only;
-    nothing after ``--`` is touched."""
-    out = []
-    for tok in argv:
-        if out and tok.startswith("-") and out[-1].startswith("--") and out[-1] != "--" \
-                and "=" not in out[-1] and "--" not in out:
-            try:
-                float(tok)
-            except ValueError:
-                pass
-            else:
-                out[-1] = f"{out[-1]}={tok}"
-                continue
-        out.append(tok)
-    return out
-
-
 def main(argv=None) -> int:
     """Parse, create the missing output folders, run; the exit status follows
     twip_bringup.cli_types (2: input refused, 1: runtime failure, 130: interrupted)."""
     from twip_bringup import cli_types
     # DDS discovery stays on this machine unless the user opted in (see docs/deployment.md).
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    args = build_parser().parse_args(join_negative_numbers(sys.argv[1:] if argv is None
-                                                          else list(argv)))
+    args = build_parser().parse_args(argv)
     prog = f"twip {args.command}"
     import signal
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
