@@ -237,6 +237,16 @@ def test_set_values_that_are_not_finite_or_not_yaml_are_refused(capsys):
         assert rc == 2 and "--set" in err and bad in err and needle in err, err
 
 
+def test_set_values_the_design_and_plant_loaders_refuse_are_named_as_the_set_item(capsys):
+    # design and plant_sim keys are checked by their loaders after --set is parsed; the
+    # refusal names the --set item (it named only "config key design.rate_hz=0")
+    for cmd in (["sim", "--scenario", "balance"], ["sweep", "--limit", "1", "--hist", ""]):
+        for bad, needle in (("design.rate_hz=0", "must be > 0"),
+                            ("plant_sim.noise=maybe", "expected true or false")):
+            rc, err = _run(cmd + ["--set", bad], capsys)
+            assert rc == 2 and f"--set {bad!r}: " in err and needle in err, err
+
+
 def test_set_value_in_e_notation_reaches_the_run_as_a_number(capsys):
     """YAML 1.1 reads 5e-3 as a string: it reached the plant as '5e-3' (TypeError traceback)."""
     import json

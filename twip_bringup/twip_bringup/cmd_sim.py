@@ -60,7 +60,7 @@ def run(args) -> int:
                   control_overrides=control, sim_overrides=sim)
         res = offline.run(args.scenario, balance_point_deg=args.balance_point, **kw)
     except ValueError as e:
-        print(f"twip sim: {e}", file=sys.stderr)
+        print(f"twip sim: {offline.name_the_set(str(e), sets)}", file=sys.stderr)
         return 2
     out = res.summary()
     out["outer_loops"] = "paper" if args.paper_outer_loops else "delivered"

@@ -64,7 +64,7 @@ def run(args) -> int:
                             "changed _kernel.py: a few seconds, once; numba caches it) ...",
                             file=sys.stderr))
     except ValueError as e:
-        print(f"twip sweep: {e}", file=sys.stderr)
+        print(f"twip sweep: {offline.name_the_set(str(e), sets)}", file=sys.stderr)
         return 2
     if out["kernel_load_s"] > 2.0:
         print(f"twip sweep: loading the plant kernel took {out['kernel_load_s']:.1f} s (not in "

@@ -115,6 +115,17 @@ def parse_sets(items, no_noise: bool = False) -> tuple:
     return design or None, control or None, sim or None
 
 
+def name_the_set(message: str, items) -> str:
+    """A config error that names the key of a ``--set KEY=VALUE`` item, said as that item's
+    error: the design and plant_sim loaders check values after parse_sets and name only the
+    key (``config key design.rate_hz=0: must be > 0``)."""
+    for item in items or ():
+        key = item.partition("=")[0].strip()
+        if key and f"{key}=" in message and "--set" not in message:
+            return f"--set {item!r}: {message}"
+    return message
+
+
 def _check_control_key(defaults: dict, item: str, parts: list, value) -> None:
     """A control override must name a key of config/control.yaml (an unknown one, e.g.
     ``imu_driver.pitch_offset_deg`` for ``imu_driver.devices.imu.pitch_offset_deg``, changed
