@@ -113,7 +113,8 @@ handrail_intent:
         max_speed_mps: 0.2         # below the Section 4.2 limit of 0.3 m/s
         max_accel_mps2: 0.1        # speed-command slew limit (smooth profile for the slow outer loops)
         max_turn_rate_dps: 60.0    # "a swift turn" (Fig. 12d)
-        arrive_radius_m: 0.2       # closer: hold the goal heading instead of the bearing
+        arrive_radius_m: 0.2       # closer: forwards or backwards to the goal, whichever turns less
+        hold_radius_m: 0.005       # closer: turn on the spot to the goal heading (cores/goto.py)
         heading_gate_deg: 10.0     # drive forward only when facing the goal within this
         max_turn_accel_dps2: 180.0 # yaw-rate command slew, deg/s^2: heading_gain x
                                    # max_turn_rate_dps, so only steps are limited (a new goal)

@@ -333,15 +333,31 @@ def test_steering_unwraps_and_integrates_the_rate():
     assert o.phi_ref == pytest.approx(ref0 + 0.2 * 0.025)
 
 
+def _unicycle(g, goal, pose=(0.0, 0.0, 0.0), steps=4000, dt=0.025):
+    """A robot that does what the planner commands, exactly: (phases seen, final pose)."""
+    x, y, yaw = pose
+    phases = []
+    for _ in range(steps):
+        c = g.step(x, y, yaw, *goal)
+        phases.append(g.phase)
+        if g.reached:
+            break
+        yaw += c.yaw_rate * dt
+        x += c.v * dt * math.cos(yaw)
+        y += c.v * dt * math.sin(yaw)
+    return phases, (x, y, yaw)
+
+
 def test_goto_planner_turns_first_then_drives():
-    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.025)
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.005, 0.025)
     c = g.step(0.0, 0.0, 0.0, 1.0, 1.0, math.pi / 4)
     assert c.v == 0.0 and c.yaw_rate > 0  # heading error 45 deg: turn left first
     for _ in range(100):
         c = g.step(0.0, 0.0, math.pi / 4, 1.0, 1.0, math.pi / 4)
     assert c.v == pytest.approx(0.2) and abs(c.yaw_rate) < 1e-9  # slew-limited, saturated
-    c = g.step(1.05, 1.05, math.pi / 4, 1.0, 1.0, math.pi / 4)  # passed it: arrived, back up
-    assert g.arrived and c.v < 0.2
+    assert g.phase == "approach"
+    c = g.step(1.05, 1.05, math.pi / 4, 1.0, 1.0, math.pi / 4)  # passed it: near, back up
+    assert g.phase == "near" and c.v < 0.2
     vs = [0.2, c.v]
     for _ in range(200):  # held there: the speed slews (0.1 m/s^2) to kd * along < 0
         c = g.step(1.05, 1.05, math.pi / 4, 1.0, 1.0, math.pi / 4)
@@ -349,23 +365,109 @@ def test_goto_planner_turns_first_then_drives():
     along = -0.05 * math.sqrt(2.0)  # the goal 7 cm behind, along the heading
     assert c.v == pytest.approx(0.5 * along, abs=1e-12) and c.v < 0.0
     assert np.diff(vs)[:90] == pytest.approx(-0.1 * 0.025, abs=1e-12)
-    assert c.heading_error == 0.0 and c.yaw_rate == 0.0  # goal heading held: no turning round
+    assert c.heading_error == pytest.approx(0.0, abs=1e-12) and c.yaw_rate == pytest.approx(0.0)
     # farther behind (0.42 m, within 3 radii): still backing up, at the speed limit
     for _ in range(200):
         c = g.step(1.3, 1.3, math.pi / 4, 1.0, 1.0, math.pi / 4)
-    assert g.arrived and c.v == pytest.approx(-0.2, abs=1e-12)
-    # hysteresis: latched until the goal is farther than 3 radii (0.6 m)
-    c = g.step(0.5, 1.0, math.pi / 4, 1.0, 1.0, math.pi / 4)  # 0.5 m away, bearing 0
-    assert g.arrived and c.heading_error == 0.0  # still the goal heading
-    c = g.step(0.35, 1.0, math.pi / 4, 1.0, 1.0, math.pi / 4)  # 0.65 m away: un-latched
-    assert not g.arrived
+    assert g.phase == "near" and c.v == pytest.approx(-0.2, abs=1e-12)
+    c = g.step(0.35, 1.0, math.pi / 4, 1.0, 1.0, math.pi / 4)  # 0.65 m away: start over
+    assert g.phase == "approach"
     assert c.heading_error == pytest.approx(-math.pi / 4, abs=1e-12)  # the bearing again
-    assert c.yaw_rate == pytest.approx(-math.radians(60.0), abs=1e-12)  # sat(3 e_h)
-    # a fresh planner more than 3 radii past the goal does not latch: it turns round
-    g2 = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.025)
+    # a fresh planner more than 3 radii past the goal turns round to it
+    g2 = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.005, 0.025)
     c = g2.step(1.5, 1.5, math.pi / 4, 1.0, 1.0, math.pi / 4)
-    assert not g2.arrived and abs(c.heading_error) == pytest.approx(math.pi, abs=1e-12)
+    assert g2.phase == "approach" and abs(c.heading_error) == pytest.approx(math.pi, abs=1e-12)
     assert c.v == 0.0
+
+
+@pytest.mark.parametrize("goal,start", [
+    ((1.0, 0.0, math.pi / 2), (0.0, 0.0, 0.0)),     # a final turn: ended 108 mm off before
+    ((0.0, 0.15, 0.0), (0.0, 0.0, 0.0)),            # close, sideways: 150 mm off before
+    ((-0.5, 0.0, math.pi / 2), (0.0, 0.0, 0.0)),    # behind, within 3 radii: 498 mm off before
+    ((-0.3, 0.3, 0.0), (0.0, 0.0, 0.0)),
+    ((0.0, 0.0, math.pi), (0.0, 0.0, 0.0)),         # on the spot
+    ((2.0, -1.0, -2.5), (0.5, 0.5, 3.0))])
+def test_goto_planner_ends_on_the_goal_pose_whatever_the_approach(goal, start):
+    # cores/goto.py: approach, near (forwards or backwards), align (turn on the spot to the
+    # goal heading); a robot that follows the commands exactly ends on the goal pose
+    from twip_control.cores._util import wrap_pi
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, 0.005, 0.025)
+    phases, (x, y, yaw) = _unicycle(g, goal, start)
+    assert g.reached and phases[-1] == "align", phases[-1]
+    assert math.hypot(x - goal[0], y - goal[1]) < 0.005
+    assert abs(wrap_pi(yaw - goal[2])) < math.radians(0.2)
+    assert phases.index("align") > phases.index("near") if "near" in phases else True
+
+
+def test_goto_planner_turns_to_the_goal_heading_only_after_a_second_within_the_hold_radius():
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, 0.005, 0.025)
+    goal = (0.0, 0.0, math.pi / 2)
+    g.step(0.003, 0.0, 0.0, *goal)  # 3 mm away: near, the heading held
+    for _ in range(38):
+        c = g.step(0.003, 0.0, 0.0, *goal)
+        assert g.phase == "near" and c.yaw_rate == 0.0
+    g.step(0.003, 0.0, 0.0, *goal)  # 40 samples: 1 s
+    assert g.phase == "align" and g.step(0.003, 0.0, 0.0, *goal).yaw_rate > 0.0
+    g.reset()
+    for k in range(60):  # swinging through the goal: never 1 s inside, so no turn yet
+        g.step(0.02 * math.cos(k * 0.3), 0.0, 0.0, *goal)
+    assert g.phase == "near"
+
+
+def test_a_new_goal_continues_from_the_command_being_followed():
+    """Re-sending a goal, or a goal while walking, stepped the commands to 0 in one sample
+    (the robot surged to 0.52 m/s in the goto scenario with the goal sent again)."""
+    import types
+    dt = 0.025
+    params = CC.load_control_config()["handrail_intent"]["intent"]
+    intent = IntentCore.from_params(params, dt=dt)
+    pose = types.SimpleNamespace(x=0.0, y=0.0, yaw=0.0)
+    intent.set_goal(3.0, 0.0, 0.0)
+    for _ in range(200):
+        v = intent.step(0.0, 0.0, pose).v_ff
+    assert v == pytest.approx(params["goto"]["max_speed_mps"])
+    intent.set_goal(3.0, 0.0, 0.0)  # the same goal again
+    assert intent.step(0.0, 0.0, pose).v_ff == pytest.approx(v)
+    walker = IntentCore.from_params(params, dt=dt)
+    for _ in range(200):
+        walk = walker.step(7.5, 7.5).v_ff
+    assert walk == pytest.approx(0.4)  # 15 N: 0.4 m/s (Section 5)
+    walker.set_goal(3.0, 0.0, 0.0)
+    step = params["goto"]["max_accel_mps2"] * dt
+    assert walker.step(7.5, 7.5, pose).v_ff == pytest.approx(walk, abs=step + 1e-12)
+
+
+def test_go_to_ends_once_the_goal_is_reached_and_a_stop_drops_the_goal():
+    import types
+    dt = 0.025
+    params = CC.load_control_config()["handrail_intent"]["intent"]
+    intent = IntentCore.from_params(params, dt=dt)
+    assert intent.mode == "walk"
+    intent.set_goal(0.0, 0.0, 0.0)
+    at_goal = types.SimpleNamespace(x=0.0, y=0.0, yaw=0.0)
+    for k in range(200):
+        cmd = intent.step(10.0, 10.0, at_goal)  # pushing: ignored in go-to mode
+        if intent.mode == "walk":
+            break
+        assert cmd.v_ff == 0.0
+    # 1 s within the hold radius to align, then 2 s within the bounds: reached
+    # (samples 0-39 near, 39-118 align: the sample that aligns counts for both)
+    assert intent.mode == "walk" and intent.goal is None and k == 118
+    assert intent.step(10.0, 10.0).v_ff > 0.0  # the handrail walks the robot again
+    # the motors get 0 V (a category-0 stop): the goal is dropped, the command is 0
+    intent.set_goal(2.0, 0.0, 0.0)
+    assert intent.mode == "goto" and intent.motors_off() is True
+    assert intent.mode == "walk" and intent.goal is None and intent.v == 0.0
+    assert intent.motors_off() is False
+
+
+def test_the_mixer_refuses_non_finite_voltages():
+    from twip_control.cores.mixer import Mixer
+    m = Mixer(5.0)
+    for bad in ((math.nan, 1.0), (1.0, math.inf), (np.array([1.0, math.nan]), np.zeros(2))):
+        with pytest.raises(ParamError, match="not .*finite"):
+            m.step(*bad)
+    assert m.step(1.0, 2.0) == (1.5, -0.5, 1.0, 2.0)
 
 
 def test_goto_yaw_rate_command_is_slew_limited_and_continues_from_what_was_followed():
@@ -375,7 +477,7 @@ def test_goto_yaw_rate_command_is_slew_limited_and_continues_from_what_was_follo
     stop's ramp, IntentCore.follow) it continues from that one."""
     import types
     dt = 0.025
-    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, dt)
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, 0.005, dt)
     rates = [g.step(0.0, 0.0, 0.0, 1.0, 1.0, math.pi / 4).yaw_rate for _ in range(20)]
     step = math.radians(180.0) * dt  # 4.5 deg/s per sample
     assert rates[0] == pytest.approx(step, abs=1e-12)

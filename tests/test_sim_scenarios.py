@@ -143,6 +143,25 @@ def test_goto_fig12_delivered_reaches_and_stays():
     assert m["max_final_heading_error_deg"] <= 1.0
 
 
+@pytest.mark.parametrize("goal_deg", [(1.0, 0.0, 90.0),    # a final turn: 108 mm off before
+                                      (-0.5, 0.0, 90.0),   # behind, within 3 radii: 498 mm
+                                      (0.0, 0.15, 0.0),    # close, sideways: 150 mm
+                                      (-1.0, 0.0, 0.0)])   # behind, then turn round: 44 mm
+def test_goto_reaches_goals_whose_heading_is_not_the_approach_bearing(goal_deg):
+    # cores/goto.py: the goal heading is turned to on the spot once there; the whole loop
+    # (plant, sensors with noise, cascade, steering) within 2 cm and 1 deg over the last 10 s
+    import dataclasses
+    from twip_sim import scenarios
+    gx, gy, gyaw = goal_deg
+    sc = dataclasses.replace(scenarios.get("goto"), duration_s=80.0,
+                             goal=(10.0, gx, gy, math.radians(gyaw)))
+    r = offline.run(sc).rec
+    last = r["t"] >= 70.0
+    assert np.max(np.hypot(r["x"] - gx, r["y"] - gy)[last]) <= 0.02
+    heading = np.degrees(np.abs(np.angle(np.exp(1j * (r["phi"] - math.radians(gyaw))))))
+    assert np.max(heading[last]) <= 1.0
+
+
 @pytest.mark.xfail(strict=True, reason=XF_VELOCITY_LOOP)
 @pytest.mark.parametrize("key,bound", [("max_final_error_m", 0.02),
                                        ("max_final_heading_error_deg", 1.0)])

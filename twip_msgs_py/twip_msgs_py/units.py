@@ -122,6 +122,7 @@ NAME_RANGES = {
     "pitch_to_accel_mps2": (POSITIVE, below(100.0)), "momentum_lever_m": (0.0, below(2.0)),
     "position.speed_limit_mps": _pos(10.0), "position.walk_speed_limit_mps": _pos(10.0),
     "position.walk_backward_limit_mps": _pos(10.0),
+    "goto.hold_radius_m": _pos(1.0), "goto.arrive_radius_m": _pos(100.0),
     "position.max_walk_error_m": _pos(1000.0),
     "odometry.wheel_radius_m": _pos(1000.0), "odometry.track_width_m": _pos(1000.0),
     # plant_sim (twip_sim/_cfg.py: every number >= 0; plant.py)

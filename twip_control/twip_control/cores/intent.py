@@ -20,7 +20,9 @@ into its heading reference (position.py, steering.py): pushing walks, twisting t
 (F = 0 below the threshold), letting go stops and holds where the robot can stop.
 
 Go-to mode (after ``set_goal``): the GotoPlanner (goto.py) generates the same two commands from
-the goal and the odometry.
+the goal and the odometry; the handrail forces are not used. A new goal continues from the
+command being followed. Once the planner has reached the goal pose, go-to mode ends (back to the
+configured ``mode``: with ``walk`` the handrail moves the robot again; the loops hold the pose).
 
 Output ``MotionCommand`` has the fields of ``twip_msgs_py.convert.IntentSample`` (without the
 stamp), carried by the /handrail/intent TwistStamped: v_ff -> twist.linear.x (m/s),
@@ -130,14 +132,29 @@ class IntentCore:
         if self.mode == "goto":
             self.goto.v, self.goto.r = float(v_ff), float(yaw_rate_ff)  # its slews
 
+    def motors_off(self) -> bool:
+        """The motors get 0 V (not engaged yet, or a category-0 stop): the command follows 0,
+        and a go-to goal is dropped, so re-arming never resumes a drive nobody asked for again.
+        True when a goal was dropped."""
+        dropped = self.goal is not None
+        if dropped:
+            self.goal = None
+            self.mode = self.mode0
+            self.goto.reset()
+        self.follow(0.0, 0.0)
+        return dropped
+
     def set_goal(self, x: float, y: float, yaw: float) -> None:
         """A go-to goal in the odom frame (m, m, rad): switches to go-to mode."""
         for name, v in (("x", x), ("y", y), ("yaw", yaw)):
             if not math.isfinite(v):
                 raise ParamError(f"goal {name}={v!r} is not finite")
+        # the planner's commands continue from the ones being followed (a reset to 0 stepped a
+        # 0.2 m/s drive to 0 in one sample when a goal was sent again)
+        v, r = (self.goto.v, self.goto.r) if self.mode == "goto" else (self.v, self.r)
         self.goal = (float(x), float(y), float(yaw))
         self.mode = "goto"
-        self.goto.reset()
+        self.goto.reset(v, r)
 
     def step(self, f_l: float, f_r: float, odom=None) -> MotionCommand:
         """Grip forces F_l, F_r (N) [+ odometry (x, y, yaw) in go-to mode] -> MotionCommand.
@@ -161,6 +178,10 @@ class IntentCore:
                 raise ParamError("intent: go-to mode needs the odometry of the sample")
             g = self.goto.step(odom.x, odom.y, odom.yaw, *self.goal)
             self.last_goto = g
+            if self.goto.reached:  # go-to ends: the loops hold the goal pose, and the
+                self.goal = None   # handrail is the walker's again (mode0: walk)
+                self.mode = self.mode0
+                self.v, self.r = g.v, g.yaw_rate  # the walk slews continue from here
             return MotionCommand(0.0, 0.0, g.v, g.yaw_rate)
         v = sat(self.m_p * f, self.v_max, -self.v_back)
         if batch:

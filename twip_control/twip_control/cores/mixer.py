@@ -8,9 +8,12 @@ only if it alone exceeds 2 V_max), and V_phi gets whatever headroom is left,
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping, NamedTuple
 
-from ._util import check_keys, is_batch, number, sat
+import numpy as np
+
+from ._util import ParamError, check_keys, is_batch, number, sat
 
 KEYS = ("motor_voltage_limit_v",)
 
@@ -35,13 +38,19 @@ class Mixer:
         pass
 
     def step(self, v_psi, v_phi) -> MixerOutput:
+        """A non-finite input is refused (ParamError): NaN passes every comparison of the
+        saturation, and both motors would get NaN while v_phi read back as applied."""
         vmax = self.v_max
         if not (is_batch(v_psi) or is_batch(v_phi)):  # one plant: floats, same arithmetic
+            if not (math.isfinite(v_psi) and math.isfinite(v_phi)):
+                raise ParamError(f"mixer: V_psi={v_psi!r}, V_phi={v_phi!r} are not both finite")
             lim = 2.0 * vmax
             v_psi = -lim if v_psi < -lim else (lim if v_psi > lim else v_psi)
             head = lim - abs(v_psi)
             v_phi = -head if v_phi < -head else (head if v_phi > head else v_phi)
             return MixerOutput(0.5 * v_psi + 0.5 * v_phi, 0.5 * v_psi - 0.5 * v_phi, v_psi, v_phi)
+        if not (np.all(np.isfinite(v_psi)) and np.all(np.isfinite(v_phi))):
+            raise ParamError("mixer: V_psi and V_phi are not all finite")
         v_psi = sat(v_psi, 2.0 * vmax)
         head = 2.0 * vmax - abs(v_psi)
         v_phi = sat(v_phi, head)

@@ -18,6 +18,10 @@ under hands on the handrail of a robot not yet engaged), the supervisor's stop r
 newest /safety/state overrides it (a protective stop: after the reset the command rises from
 there at the walk limits instead of jumping to the hands' speed).
 
+A go-to goal is dropped when the newest /device/motor_cmd is 0 V on both motors (not engaged,
+or a category-0 stop; ``goals.dropped``, with a log line), so re-arming never resumes it; it
+ends by itself once reached (cores/goto.py), and the handrail walks the robot again.
+
 One grip silent while the other pushes (``one_sided_grip_warn_s``; safety.grip.OneSidedGrip):
 the robot holds (Eq. 32 needs both grips), and /diagnostics turns WARN naming the silent side,
 with one log line when it starts and one when it ends: a hand off, or that sensor unplugged.
@@ -149,7 +153,11 @@ class HandrailIntent(ShellNode):
         # the slew state continues from what the loops follow: 0 while the motors get 0 V, the
         # supervisor's ramp in a protective stop (cores/intent.py IntentCore.follow)
         if self.motors.gated():
-            self.core.follow(0.0, 0.0)
+            if self.core.motors_off():  # a goal does not outlive a stop (cores/intent.py)
+                self.count("goals.dropped")
+                self.get_logger().warning(
+                    f"go-to goal dropped at t={stamp / 1e9}: the motors get 0 V; send it again "
+                    "once the robot balances")
         else:
             wc = self.decision.walk_command(out)
             if wc.overridden:
