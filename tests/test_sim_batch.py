@@ -18,7 +18,8 @@ def test_batch_equals_scalar_runs_bit_for_bit():
         r = offline.run(sc, params=p, seed=s, balance_point_deg=bp)
         assert np.array_equal(b["v_left"][:, i], r.rec["v_left"])
         assert np.array_equal(b["v_right"][:, i], r.rec["v_right"])
-        assert np.array_equal(b["psi"][:, i], r.rec["psi"])
+        for key in ("psi", "p", "v", "phi"):  # p, v, phi came one sample late (views)
+            assert np.array_equal(b[key][:, i], r.rec[key]), key
     assert not np.array_equal(b["v_left"][:, 0], b["v_left"][:, 1])
 
 

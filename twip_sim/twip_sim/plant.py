@@ -185,8 +185,11 @@ class PlantSimCore:
         return np.broadcast_to(np.asarray(v, float), (self.n,))
 
     def _out(self, a):
-        a = np.asarray(a, float)
-        return float(a.reshape(-1)[0]) if self.batch is None else a
+        """A float (one plant) or a copy (batch: a column of the state is a view, and a Truth
+        kept past apply_and_advance read the next sample's s, v and phi)."""
+        if self.batch is None:
+            return float(np.asarray(a, float).reshape(-1)[0])
+        return np.array(a, float)
 
     # ------------------------------------------------------------------ inputs
     def set_inputs(self, hand_l=0.0, hand_r=0.0, push_n=0.0, push_height_m=0.0) -> None:
