@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from twip_msgs_py.units import NAME_RANGES, POSITIVE, out_of_range, range_for
+from twip_msgs_py.units import NAME_RANGES, POSITIVE, below, out_of_range, range_for
 
 MODULES = ["twip_sim.nodes.plant_sim", "twip_drivers.nodes.imu_driver",
            "twip_drivers.nodes.encoder_driver", "twip_drivers.nodes.force_driver",
@@ -104,7 +104,7 @@ def test_every_description_says_more_than_the_name(declared):
     ("plant_sim", "motor_voltage_limit_v", 0.0, 24.0),  # the plant's clamp may be 0 V
     ("plant_sim", "imu.angle_noise_deg", 0.0, 360.0),
     ("plant_sim", "hand_push_fraction", 0.0, 1.0),
-    ("plant_sim", "balance_point_deg", -360.0, 360.0),  # signed
+    ("plant_sim", "balance_point_deg", -below(30.0), below(30.0)),  # signed, the fall angle
     ("cascade", "balance.aw_q", POSITIVE, None),
     ("steering", "max_heading_error_deg", POSITIVE, 180.0),
     ("cascade", "design.velocity.kp", POSITIVE, None),

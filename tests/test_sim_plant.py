@@ -87,6 +87,21 @@ def test_actuation_delay(env):
         make(env, sim={"actuation_delay_s": 0.03})
 
 
+def test_sim_config_refuses_bools_for_numbers_mappings_for_values_and_a_floor_balance_point(env):
+    # True read as 1: motor_voltage_limit_v: true was a 1 V clamp (a reviewer's finding)
+    for over, words in (({"motor_voltage_limit_v": True}, "motor_voltage_limit_v=True"),
+                        ({"actuation_delay_s": {"a": 1}}, "actuation_delay_s"),
+                        ({"imu": 3.0}, "plant_sim.imu=3.0")):
+        with pytest.raises(SimConfigError, match=words.replace(".", r"\.")):
+            load_sim_config(overrides=over)
+    with pytest.raises(SimConfigError, match=r"plant_sim\.imu\.output_rate_hz=True"):
+        make(env, sim={"imu": dict(env[1]["imu"], output_rate_hz=True)})  # checked by the model
+    for bp in (85.0, -100.0, math.nan):  # beyond the floor contact (80 deg): on the floor
+        with pytest.raises(SimConfigError, match="balance point"):
+            make(env, balance_point_deg=bp)
+    assert make(env, balance_point_deg=29.0).delta[0] == pytest.approx(math.radians(29.0))
+
+
 def test_a_per_sample_delay_acts_like_that_actuation_delay(env):
     """apply_and_advance(..., delay_s=d) (plant_sim's realtime arrival) integrates exactly as a
     plant configured with actuation_delay_s = d; outside [0, T] it is refused, naming it."""

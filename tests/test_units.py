@@ -16,7 +16,7 @@ def test_longest_suffix_wins():
 
 def test_angles_are_non_negative_unless_the_table_says_signed():
     assert range_for("imu.angle_noise_deg") == (0.0, 360.0)
-    assert range_for("balance_point_deg") == (-360.0, 360.0)
+    assert range_for("balance_point_deg") == (-below(30.0), below(30.0))
     assert range_for("velocity.initial_psi_ref_deg") == (-90.0, 90.0)
     assert range_for("cascade.velocity.initial_psi_ref_deg") == (-90.0, 90.0)  # a dotted tail
 

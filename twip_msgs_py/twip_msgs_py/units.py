@@ -102,7 +102,9 @@ def _safety() -> dict:
 #: ``cascade.velocity.kp``); ``node.name`` keys apply to that node only (the longest key wins).
 NAME_RANGES = {
     # signed angles: offsets, balance points, initial values
-    "balance_point_deg": (-360.0, 360.0),  # plant_sim: any finite CoG offset
+    # plant_sim: a CoG offset inside the fall angle (twip_sim.sweep.FALL_DEG, the CLI's
+    # --balance-point range); 100 deg was accepted and the robot started on the floor
+    "balance_point_deg": (-below(30.0), below(30.0)),
     "devices.imu.pitch_offset_deg": (-360.0, 360.0),  # drivers/cores/imu.py: any finite
     "velocity.initial_psi_ref_deg": (-90.0, 90.0),  # cores/velocity.py
     # angle limits and gates

@@ -15,6 +15,7 @@ SIM_KEYS = ("params", "integration_rate_hz", "actuation_delay_s", "motor_voltage
 SIGNED = {"balance_point_deg"}
 STRING_KEYS = {"params"}  # the keys whose value is a name, not a number
 BOOL_KEYS = {"noise"}
+SECTION_KEYS = {"imu", "fsr"}  # the keys whose value is a mapping of their own keys
 
 
 class SimConfigError(ValueError):
@@ -31,7 +32,12 @@ def check_section(params: Mapping[str, Any], keys, where: str) -> dict:
         if isinstance(v, str) and k not in STRING_KEYS:
             raise SimConfigError(f"{where}.{k}={v!r}: expected a number (YAML 1.1 reads a "
                                  "mantissa without a dot, like 5e-3, as a string: write 5.0e-3)")
-        if isinstance(v, (dict, str, bool)):
+        if isinstance(v, Mapping) != (k in SECTION_KEYS):
+            raise SimConfigError(f"{where}.{k}={v!r}: expected "
+                                 + ("a mapping of its keys" if k in SECTION_KEYS else "one value"))
+        if isinstance(v, bool) and k not in BOOL_KEYS:  # True would read as 1 (a 1 V clamp)
+            raise SimConfigError(f"{where}.{k}={v!r}: expected a number, not true or false")
+        if isinstance(v, (Mapping, str, bool)):
             out[k] = v
             continue
         if not isinstance(v, (int, float)) or not math.isfinite(v) or (v < 0 and k not in SIGNED):
@@ -56,6 +62,8 @@ def load_sim_config(path=None, overrides: Mapping[str, Any] | None = None) -> di
     for k, v in (overrides or {}).items():
         if k not in SIM_KEYS:
             raise SimConfigError(f"sim override: unknown key plant_sim.{k}; known: {SIM_KEYS}")
+        if isinstance(v, Mapping) and not isinstance(p.get(k), Mapping):
+            raise SimConfigError(f"plant_sim.{k}={v!r}: expected one value, not a mapping")
         p[k] = {**p[k], **v} if isinstance(v, Mapping) else v
     out = check_section(p, SIM_KEYS, "plant_sim")
     if not isinstance(out["noise"], bool):

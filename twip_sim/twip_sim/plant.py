@@ -116,6 +116,10 @@ class PlantSimCore:
                                  "in [0, 1] (the share of the measured grip force that pushes "
                                  "the body; config/sim.yaml: > ~0.1 cannot be held)")
         bp = sim_cfg["balance_point_deg"] if balance_point_deg is None else balance_point_deg
+        if not np.all(np.abs(np.asarray(bp, float)) < floor):  # NaN fails too
+            raise SimConfigError(f"balance point {bp!r} deg: must be inside the floor contact "
+                                 f"(plant_sim.floor_contact_deg={floor}), or the robot starts "
+                                 "on the floor")
         self.delta = np.broadcast_to(np.radians(np.asarray(bp, float)), (self.n,)).copy()
         # the floor is met at the body's (IMU's) pitch +-floor: state pitch = body pitch - delta
         self.lim = np.ascontiguousarray(np.stack([-self.floor - self.delta,
