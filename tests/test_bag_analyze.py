@@ -261,3 +261,80 @@ def test_an_interactive_run_s_psi_target_is_its_scenario_s_balance_point():
     want = get_scenario("interactive").balance_point_deg
     assert want == 1.0
     assert _balance_point(reader, None) == (want, "scenario interactive")
+
+
+def _write_bag(bag_dir, run_info, n, msgs):
+    """An MCAP bag (written in-process) of ``msgs(i, ns) -> {key: message}`` for n samples."""
+    from rclpy.serialization import serialize_message
+    from twip_bringup.bag.writer import BagWriter
+    period = int(round(1e9 / contract.CONTROL_RATE_HZ))
+    first = msgs(0, 0)
+    with BagWriter(bag_dir) as w:
+        for k in first:
+            t = contract.topic(k)
+            w.add_topic(t.name, t.msg_type, [])
+        if run_info:
+            w.add_metadata("twip_run", {"run_info": run_info})
+        for i in range(n):
+            for k, m in msgs(i, i * period).items():
+                w.write(contract.topic(k).name, serialize_message(m), i * period)
+    return bag_dir
+
+
+def _strict_json(text):
+    def refuse(c):
+        raise AssertionError(f"{c} in the JSON")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_a_robot_that_fell_is_not_reported_settled_on_the_floor(tmp_path):
+    # a bag with no balance point (a hardware bag): the target was the tail's mean, so a robot
+    # lying at -80 deg read as settled there with an MAE of 2e-14 deg
+    from twip_msgs_py import convert as cv
+
+    def msgs(i, ns):
+        psi = math.radians(-80.0) * min(1.0, i / 40.0)
+        return {"imu": cv.imu_to_msg(ns, cv.pitch_yaw_to_quat(psi, 0.0), (0.0, 0.0, 0.0)),
+                "odom": cv.odom_to_msg("odom", cv.OdomSample(ns, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                                             psi, 0.0))}
+    bag = _write_bag(tmp_path / "fell", None, 400, msgs)
+    m = _strict_json(_analyze(bag, "--source", "measured", "--json").stdout)["metrics"]
+    assert m["balanced"] is False and m["max_abs_psi_deg"] == pytest.approx(80.0)
+    assert set(m["psi"].values()) == {None} and set(m["position"].values()) == {None}
+    # one that stayed up gets its figures, and says it balanced
+    up = _write_bag(tmp_path / "up", None, 400, lambda i, ns: {
+        k: v for k, v in msgs(0, ns).items()})
+    m = _strict_json(_analyze(up, "--source", "measured", "--json").stdout)["metrics"]
+    assert m["balanced"] is True and m["psi"]["overshoot_deg"] == 0.0
+
+
+def test_a_lost_odom_message_leaves_the_scenario_figures_finite(tmp_path):
+    # --source measured: one /odom message missing inside the walk window made
+    # steady_speed_mps NaN, and the JSON invalid (NaN); the figures now equal the simulator's,
+    # with the figures the simulator gives and the bag can (balanced, final speed, turn drift,
+    # release speed) among them
+    from twip_msgs_py import convert as cv
+    from twip_msgs_py.frames import pitch_yaw_to_quat
+    from twip_sim import offline
+    res = offline.run("walk_assist")
+    r = res.rec
+    drop = {280, 600, 1300}  # 7 s (walk), 15 s (turn), 32.5 s (release, hold)
+
+    def msgs(i, ns):
+        out = {"imu": cv.imu_to_msg(ns, pitch_yaw_to_quat(r["psi_meas"][i], r["phi_meas"][i]),
+                                    (0.0, 0.0, 0.0))}
+        if i not in drop:
+            out["odom"] = cv.odom_to_msg("odom", cv.OdomSample(
+                ns, r["x_meas"][i], r["y_meas"][i], r["yaw_meas"][i], r["v_meas"][i], 0.0,
+                r["psi_meas"][i], 0.0))
+        return out
+    bag = _write_bag(tmp_path / "walk", "scenario=walk_assist", len(r["t"]), msgs)
+    m = _strict_json(_analyze(bag, "--source", "measured", "--json").stdout)["metrics"]
+    assert m["balanced"] is True
+    for k in ("steady_speed_mps", "turn_rate_dps", "turn_drift_m", "stop_distance_m",
+              "release_speed_mps", "release_rollback_m", "hold_drift_m", "hold_speed_mps",
+              "final_speed_mps"):
+        assert m[k] is not None and math.isfinite(m[k]), k
+    assert m["steady_speed_mps"] == pytest.approx(0.375, abs=0.005)
+    assert m["turn_rate_dps"] == pytest.approx(-15.0, abs=0.3)
+    assert m["final_psi_ref_deg"] is None  # no /cascade/state in this bag: null, not NaN

@@ -95,3 +95,20 @@ def test_position_overshoot_is_past_the_hold_point():
     # never crossing back: no overshoot; rolling forward first: the overshoot is behind
     assert MX.table2(t, psi, np.minimum(p, 0.0), psi_target=0.0)["position"]["overshoot_mm"] == 0.0
     assert MX.table2(t, psi, -p, psi_target=0.0)["position"]["overshoot_mm"] == pytest.approx(11.0, abs=0.05)
+
+
+def test_non_finite_samples_are_never_read_as_settled_and_nan_is_the_worst_after_none():
+    from twip_sim.metrics import fall_figures, settling_time, table2, worst_case
+    t = np.arange(200) * 0.025
+    psi = np.radians(-9.5) * np.exp(-t / 0.2)
+    psi[-50:] = np.nan  # NaN compared False, so it counted as inside the band
+    assert settling_time(t, psi, math.radians(0.475)) is None
+    m = table2(t, psi, np.zeros_like(t), psi_target=0.0)
+    assert m["psi"]["settling_time_s"] is None and math.isnan(m["psi"]["overshoot_deg"])
+    good = {"psi": {"mae_deg": 1.0}, "position": {"mae_mm": 2.0}}
+    bad = {"psi": {"mae_deg": math.nan}, "position": {"mae_mm": 2.0}}
+    for order in ([good, bad], [bad, good]):  # max([1, nan]) is 1, max([nan, 1]) nan
+        assert math.isnan(worst_case(order)["psi"]["mae_deg"])
+    assert fall_figures(psi) == {"balanced": False, "max_abs_psi_deg": pytest.approx(9.5)}
+    assert fall_figures(np.radians([0.0, 29.0]))["balanced"] is True
+    assert fall_figures(np.radians([0.0, -30.01]))["balanced"] is False

@@ -362,10 +362,18 @@ def collect_live(stop_after_samples=None, quiet_s=0.3) -> dict:
 def analyze(run: dict) -> dict:
     """The ``twip sim --json``-shaped result of one run (metrics by twip_sim.metrics, plus the
     scenario's own figures when the run is a known scenario recorded from its start)."""
-    from twip_sim.metrics import table2
+    from twip_sim.metrics import fall_figures, table2
     bp = run["balance_point_deg"]
     metrics = table2(run["t"], run["psi"], run["position"],
                      psi_target=None if bp is None else math.radians(bp))
+    fall = fall_figures(run["psi"])
+    if not fall["balanced"] and bp is None:
+        # the target is the tail's mean: a robot on the floor read as settled there, with
+        # perfect scores (a hardware bag knows no balance point)
+        for grp in ("psi", "position"):
+            metrics[grp] = {k: None for k in metrics[grp]}
+        metrics["psi_target_deg"] = None
+    metrics.update(fall)
     metrics.update(scenario_figures(run))
     return {"bag": run["bag"], "source": run["source"], "scenario": run["scenario"],
             "balance_point_deg": bp, "psi_target_from": run["psi_target_from"],
@@ -375,9 +383,10 @@ def analyze(run: dict) -> dict:
 
 
 SCENARIO_FIGURE_KEYS = (  # the scenarios' own figures (twip_sim.offline.scenario_figures)
-    "steady_speed_mps", "turn_rate_dps", "stop_distance_m", "release_rollback_m", "hold_drift_m",
+    "final_speed_mps", "final_psi_ref_deg", "steady_speed_mps", "turn_rate_dps", "turn_drift_m",
+    "stop_distance_m", "release_speed_mps", "release_rollback_m", "hold_drift_m",
     "hold_speed_mps", "final_error_m", "final_heading_error_deg", "max_final_error_m",
-    "max_final_heading_error_deg", "drift_accel_mps2")
+    "max_final_heading_error_deg", "drift_accel_mps2", "final_velocity_mps")
 
 
 def scenario_figures(run: dict) -> dict:
@@ -414,6 +423,16 @@ def _figures_line(metrics: dict) -> str:
         else "")
 
 
+def _nan_to_none(x):
+    if isinstance(x, dict):
+        return {k: _nan_to_none(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_nan_to_none(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
 def csv_row(res: dict) -> dict:
     row = {k: res[k] for k in ("bag", "source", "scenario", "balance_point_deg", "samples",
                                "duration_s")}
@@ -421,8 +440,8 @@ def csv_row(res: dict) -> dict:
         row[f"psi.{k}"] = res["metrics"]["psi"][k]
     for k in POS_KEYS:
         row[f"position.{k}"] = res["metrics"]["position"][k]
-    for k in SCENARIO_FIGURE_KEYS:  # every column in every row: bags of different scenarios mix
-        row[k] = res["metrics"].get(k)
+    for k in ("balanced", "max_abs_psi_deg") + SCENARIO_FIGURE_KEYS:  # every column in every
+        row[k] = res["metrics"].get(k)                                 # row: scenarios mix
     row["rejected"] = sum(res.get("rejected", {}).values())
     return row
 
@@ -461,6 +480,15 @@ def figure_record(run: dict) -> dict:
     put("x", truth, lambda m: m.pose.pose.position.x)
     put("y", truth, lambda m: m.pose.pose.position.y)
     put("v", truth, lambda m: m.twist.twist.linear.x)
+    # a message missing from the figures' source is interpolated over, as run_arrays does for
+    # P and v (one lost /odom message made a window's mean NaN, and the JSON invalid); the
+    # heading is unwrapped, as the simulator's is (a turn rate fitted across +-180 deg)
+    for key in ("phi", "x", "y", "v"):
+        a = rec[key]
+        ok = np.isfinite(a)
+        if ok.sum() >= 2:
+            src = np.unwrap(a[ok]) if key == "phi" else a[ok]
+            rec[key] = np.interp(rec["t"], rec["t"][ok], src)
     rec["p"] = np.asarray(run["position"], float)
     put("psi_meas", ser["imu"], lambda m: pitch_yaw(m.orientation)[0])
     put("v_left", ser["device_motor_cmd"], lambda m: m.effort[0])
@@ -650,8 +678,9 @@ def run(args) -> int:
                   + (f"\n  rejected: {res['rejected']}" if res["rejected"] else "")
                   + (f"\n  plot: {res['plot']}" if "plot" in res else "")
                   + (f"\n  paper figure: {res['plot_paper']}" if "plot_paper" in res else ""))
-    if args.json:
-        print(json.dumps(results[0] if len(sources) == 1 and results else results, indent=2))
+    if args.json:  # strict JSON: a figure a run cannot give is null, never NaN
+        print(json.dumps(_nan_to_none(results[0] if len(sources) == 1 and results else results),
+                         indent=2, allow_nan=False))
     if args.csv and results:
         rows = [csv_row(r) for r in results]
         with open(args.csv, "w", newline="") as f:

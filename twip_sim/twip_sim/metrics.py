@@ -36,6 +36,18 @@ import math
 import numpy as np
 
 BAND_DEG = 0.475  # 5 % of the 9.5 deg step (Section 4.2)
+FALL_DEG = 30.0  # |psi| beyond this (or a non-finite psi): the robot fell (sweep, analyze)
+
+
+def fall_figures(psi) -> dict:
+    """``balanced`` (finite and within FALL_DEG all along) and ``max_abs_psi_deg`` of a run's
+    pitch (rad): a fallen run's Table 2 figures against a tail-mean target would read it as
+    settled on the floor."""
+    psi = np.asarray(psi, float)
+    finite = psi[np.isfinite(psi)]
+    peak = float(np.degrees(np.max(np.abs(finite)))) if finite.size else math.nan  # of those seen
+    return {"balanced": bool(psi.size and np.all(np.isfinite(psi)) and peak < FALL_DEG),
+            "max_abs_psi_deg": peak}
 
 
 def _trapz_mean(t, e):
@@ -49,8 +61,10 @@ def _trapz_mean(t, e):
 
 
 def settling_time(t, err, band) -> float | None:
-    """First time after which |err| <= band until the end (None if the end is outside)."""
-    out = np.abs(np.asarray(err)) > band
+    """First time after which |err| <= band until the end (None if the end is outside); a
+    non-finite sample is outside (NaN compared False, so it counted as settled)."""
+    err = np.asarray(err, float)
+    out = ~(np.abs(err) <= band)
     if out[-1]:
         return None
     idx = np.nonzero(out)[0]
@@ -107,7 +121,8 @@ def table2(t, psi, position, psi_target=None, p_target=0.0, band_deg=BAND_DEG,
     ts = settling_time(t, e, band)
     y0 = psi[0]
     sgn = 1.0 if psi_target >= y0 else -1.0
-    over = max(0.0, float(np.max(sgn * e)))
+    peak = float(np.max(sgn * e))
+    over = peak if peak != peak else max(0.0, peak)  # NaN stays NaN (max(0, nan) gives 0)
     ep = pos - p_target
     out_psi = {"rise_time_s": rise_time(t, psi, y0, psi_target), "settling_time_s": ts,
                "overshoot_deg": math.degrees(over), "mae_deg": None, "rmse_deg": None}
@@ -136,10 +151,12 @@ WORST = {"rise_time_s": max, "settling_time_s": max, "overshoot_deg": max, "mae_
 
 
 def worst_case(metrics: list) -> dict:
-    """Element-wise worst of a list of ``table2`` results (None counts as worst)."""
+    """Element-wise worst of a list of ``table2`` results (None counts as worst, then NaN)."""
     out = {"psi": {}, "position": {}}
     for grp in ("psi", "position"):
         for k in metrics[0][grp]:
             vals = [m[grp][k] for m in metrics]
-            out[grp][k] = None if any(v is None for v in vals) else max(vals)
+            # None counts as worst, then NaN (Python's max of [1, nan] is 1, of [nan, 1] nan)
+            out[grp][k] = None if any(v is None for v in vals) else (
+                math.nan if any(v != v for v in vals) else max(vals))
     return out

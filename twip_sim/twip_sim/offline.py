@@ -261,9 +261,7 @@ def _window(r, w):
 
 def scenario_figures(res: Result) -> dict:
     r, w = res.rec, res.windows
-    out = {"balanced": bool(np.all(np.isfinite(r["psi"]))
-                            and np.max(np.abs(r["psi"])) < math.radians(30.0)),
-           "max_abs_psi_deg": float(np.degrees(np.max(np.abs(r["psi"]))))}
+    out = MX.fall_figures(r["psi"])
     tail = r["t"] >= r["t"][-1] - 5.0
     out["final_speed_mps"] = float(np.mean(np.abs(r["v"][tail])))
     out["final_psi_ref_deg"] = float(np.degrees(np.mean(r["psi_ref"][tail])))

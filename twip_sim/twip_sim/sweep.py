@@ -22,7 +22,7 @@ from . import offline
 from ._kernel import load as load_kernel
 from ._kernel import uses_parallel
 
-FALL_DEG = 30.0
+FALL_DEG = MX.FALL_DEG  # the fall angle of every caller (twip_sim.metrics)
 
 
 def grid(base, cfg=None):
