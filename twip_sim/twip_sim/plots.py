@@ -106,7 +106,8 @@ def plot(results, path) -> str:
 
 
 def histogram(values: dict, path, title: str) -> str:
-    """Histograms of sweep metrics: values = {label: 1-D array}."""
+    """Histograms of sweep metrics: values = {label: 1-D array}. A non-finite value (a run that
+    fell, or never settled) cannot be drawn: each panel says how many it shows of how many."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -114,9 +115,11 @@ def histogram(values: dict, path, title: str) -> str:
     fig, axes = plt.subplots(1, n, figsize=(4 * n, 3.2), squeeze=False)
     for ax, (label, v) in zip(axes.flat, values.items()):
         v = np.asarray(v, float)
-        v = v[np.isfinite(v)]
-        ax.hist(v, bins=40)
-        ax.set_title(label, fontsize=9)
+        shown = v[np.isfinite(v)]
+        ax.hist(shown, bins=40)
+        ax.set_title(label + (f"\n{shown.size} of {v.size} runs shown ({v.size - shown.size} "
+                              "fell or never settled)" if shown.size < v.size else ""),
+                     fontsize=9)
         ax.set_ylabel("runs", fontsize=8)
         ax.grid(True, alpha=0.3)
     fig.suptitle(title, fontsize=10)
