@@ -215,6 +215,8 @@ def test_row_record_streams_a_long_run_through_a_fixed_ring(tmp_path):
             assert r.set_many(i - 2, {"late": -(i - 2.0)})  # two samples late: in the ring
         refused += not r.set(i - 9, "late", 1.0)  # beyond the ring: refused
     assert refused == 50 and r._buf.shape == (8, 2)
+    # get: NaN until set (plant_sim counts a cascade state once, not a repeat), None off the ring
+    assert np.isnan(r.get(49, "late")) and r.get(49, "t") == 49.0 and r.get(40, "t") is None
     with pytest.raises(ValueError, match="out of order"):
         r.begin(7)
     rows = r.finish()

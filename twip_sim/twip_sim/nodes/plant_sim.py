@@ -348,7 +348,11 @@ class PlantSim(ShellNode):
     def _on_cmd(self, c):
         stamp, vl, vr = c
         if not self.waiting or stamp != cv.sample_stamp_ns(self.k, self.period_ns):
-            self.count("device_motor_cmd.unexpected_stamp")
+            # a late one (realtime: the tick already held the last command) or a stray one
+            self.reject("device_motor_cmd.unexpected_stamp",
+                        f"/device/motor_cmd stamped {stamp / 1e9:.3f} s while "
+                        + (f"waiting for sample {self.k} ({self.k * self.dt:.3f} s)"
+                           if self.waiting else "no sample waits for one"))
             return
         now = time.perf_counter()
         self.rec.set(self.k, "latency_s", now - self.t_sent)
@@ -362,7 +366,9 @@ class PlantSim(ShellNode):
             # behind the wall clock in a pause does not make every later command late)
             since = (now - self.t_instant) * self.p["realtime_factor"]
             if since > self.dt:  # after the next sample's instant: a miss, the tick holds
-                self.count("device_motor_cmd.late")
+                self.reject("device_motor_cmd.late",
+                            f"/device/motor_cmd of sample {self.k} came {since:.4f} s after "
+                            "its instant, past the next one: the plant holds the last command")
                 return
             self.cmd_for_k = (vl, vr, max(since, 0.0)
                               if self.p["realtime_delay"] == "arrival" else None)
@@ -432,11 +438,21 @@ class PlantSim(ShellNode):
     # ------------------------------------------------------------------ other inputs
     def _on_state(self, s):
         stamp, values = s
-        i = round(stamp / self.period_ns)
-        if self.rec.set_many(i, {name: values[name] for name in _STATE_KEYS}):
-            self.n_states += 1
+        i, off = divmod(stamp, self.period_ns)
+        if off:  # was rounded to the nearest sample: a 13 ms stamp was recorded as sample 1
+            self.reject("cascade_state.rejected", f"/cascade/state stamped {stamp} ns: not a "
+                        f"sample instant (a multiple of {self.period_ns} ns)")
+            return
+        before = self.rec.get(i, _STATE_KEYS[0])
+        if before is None:
+            self.reject("cascade_state.unrecorded", f"/cascade/state of sample {i}: outside "
+                        "the run, or too late for the record")
+            return
+        self.rec.set_many(i, {name: values[name] for name in _STATE_KEYS})
+        if before == before:  # set already: a repeat must not count towards the end of the run
+            self.count("cascade_state.repeated")
         else:
-            self.count("cascade_state.unrecorded")  # stamp outside the run, or very late
+            self.n_states += 1
 
     def _on_hand(self, side, s):
         self.hands[side] = (s[1], time.monotonic())

@@ -58,6 +58,12 @@ class RowRecord:
         self._buf[i % self.ring, self.col[key]] = value
         return True
 
+    def get(self, i: int, key: str) -> Optional[float]:
+        """Row ``i``'s value of ``key`` (NaN: not set yet); None if the row is not in the ring."""
+        if not self.written <= i < self.begun:
+            return None
+        return float(self._buf[i % self.ring, self.col[key]])
+
     def set_many(self, i: int, values: dict) -> bool:
         if not self.written <= i < self.begun:
             return False
