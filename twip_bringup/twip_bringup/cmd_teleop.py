@@ -6,7 +6,9 @@ simulated handrail sensors, the force driver and the intent node run exactly as 
 
 Keys (a plain terminal or tmux; termios cbreak mode, no curses):
   Up / w / k      push harder with both hands (+step N each)
-  Down / s / j    push less (-step; negative = pull)
+  Down / s / j    push less (-step; negative = pull: the FSRs sense compression only, as
+                  the paper's [38] do, so a pull reads 0 N and does not walk the robot
+                  backwards, while it still pulls on the simulated body)
   Left / a / h    more force on the right grip: F_r - F_l += step  (T = (F_r - F_l) d, Eq. 33)
   Right / d / l   more force on the left grip:  F_r - F_l -= step
   space           let go (both forces 0)

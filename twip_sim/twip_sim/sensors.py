@@ -5,7 +5,8 @@
   IMU tick), white angle noise, gyro noise from the datasheet density over the filter bandwidth,
   a constant gyro bias per run, quantization 1/16 deg and 1/16 dps, packed as the device message
   carries it: quaternion of the quantized Euler angles, gyro in rad/s, accelerometer (gravity,
-  the forward acceleration between the last two IMU ticks and the centripetal v dphi, in
+  the forward acceleration between the IMU outputs the last two control samples saw, 20 or
+  30 ms apart at 40 Hz, and the centripetal v dphi, in
   imu_link) in m/s^2, clipped at the fusion modes' +-4 g.
 - Absolute wheel encoders: wheel angle relative to the body, ``counts_per_rev`` counts per turn,
   a random zero offset per wheel (absolute encoders read an arbitrary angle at start), floor.
