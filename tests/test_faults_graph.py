@@ -514,6 +514,13 @@ def test_fault_program_applies_each_kind_only_in_its_window_and_refuses_bad_spec
                        '"value": -1}]', "value=-1: a whole number >= 0"),
                       ('[{"kind": "glitch", "target": "encoders", "t0": 0, "t1": 1, '
                        '"value": 2.5}]', "value=2.5"),
+                      # an unplugged channel's count: a 12-bit ADC reading, whole
+                      ('[{"kind": "unplug", "target": "handrail", "t0": 0, "t1": 1, '
+                       '"value": -3}]', "value=-3: the ADC count"),
+                      ('[{"kind": "unplug", "target": "handrail", "t0": 0, "t1": 1, '
+                       '"value": 5000}]', r"0\.\.4095"),
+                      ('[{"kind": "unplug", "target": "handrail_left", "t0": 0, "t1": 1, '
+                       '"value": 7.5}]', "value=7.5"),
                       ('[{"kind": "bias", "target": "imu", "t0": 0, "t1": 10, "value": 0.02},'
                        ' {"kind": "bias", "target": "imu", "t0": 5, "t1": 6, "value": 0.5}]',
                        r"bias/imu over \[0, 10\) and \[5, 6\) overlap"),

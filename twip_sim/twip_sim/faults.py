@@ -40,6 +40,7 @@ KINDS = {"dropout": TARGETS, "delay": TARGETS, "bias": ("imu",), "glitch": ("enc
          "estop": ("mcu",)}
 MAX_DELAY_S = 0.5  # wall s: beyond this a lockstep sample would hit plant_sim's deadline anyway
 MAX_PAUSE_S = 60.0  # wall s per held sample
+ADC_MAX = 4095  # an unplugged FSR channel reads a 12-bit ADC count (the Due's ADC, docs/protocol.md)
 
 
 class FaultError(ValueError):
@@ -74,6 +75,10 @@ class Fault:
             # counts_per_rev + value must stay an impossible count (value -1 read 4095, valid)
             raise FaultError(f"fault glitch/{self.target}: value={self.value!r}: a whole number "
                              ">= 0 of counts past counts_per_rev")
+        if self.kind == "unplug" and not (0 <= self.value <= ADC_MAX
+                                          and self.value == int(self.value)):
+            raise FaultError(f"fault unplug/{self.target}: value={self.value!r}: the ADC count "
+                             f"the channel reads, a whole number in 0..{ADC_MAX}")
         if self.kind == "pause" and not 0.0 < self.value <= MAX_PAUSE_S:
             raise FaultError(f"fault pause/{self.target}: value={self.value!r}: a wall hold in "
                              f"(0, {MAX_PAUSE_S}] s")
