@@ -520,6 +520,74 @@ def test_cascade_phases_must_alternate():
     assert abs(cas.step(0.0).v_psi) <= 5.0
 
 
+def test_the_stale_encoder_bridge_takes_the_last_unsaturated_integrator_as_balance_point():
+    """cores/velocity.py trim: while psi_ref is saturated the back-calculation settles the
+    integrator far from the balance point (lim + (T_t ki - kp) e); the bridge (CascadeCore.odometry_without_wheels) read that as
+    the balance point (1.4-7 deg in a 30 N push) and its speed ran 0.55 m/s off in 2 s."""
+    vl = VelocityLoop(0.2, 0.1, 0.025, math.radians(3.0), 0.15)
+    for _ in range(40):
+        vl.step(0.0, -0.01)  # small error: unsaturated, the trim follows the integrator
+    assert vl.trim == vl.integ and abs(vl.psi_ref) < math.radians(3.0)
+    before = vl.trim
+    for _ in range(200):
+        vl.step(0.0, -1.0)  # a large error: psi_ref saturated at the limit
+    assert vl.psi_ref == pytest.approx(math.radians(3.0))
+    # the integrator settles at lim + (T_t ki - kp) e (here -7.6 deg); the trim stays frozen
+    assert abs(vl.integ - before) > math.radians(5.0) and vl.trim == before
+    vl.step(0.0, -1.0, hold=True)
+    assert vl.trim == before  # held: frozen too
+    cas = CC.build_cascade(CC.load_control_config())
+    cas.odometry(0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0)
+    cas.step(0.0)
+    cas.velocity.integ, cas.velocity.trim = math.radians(7.0), math.radians(1.0)
+    od = cas.odometry_without_wheels(math.radians(1.0), 0.0, 0.0, 0.0)
+    assert od.v == pytest.approx(0.0, abs=1e-12)  # psi at the trim: no acceleration
+    # batch: each plant's trim follows or freezes on its own
+    vb = VelocityLoop(0.2, 0.1, 0.025, math.radians(3.0), 0.15, batch=2)
+    for _ in range(100):
+        vb.step(np.zeros(2), np.array([-0.01, -1.0]))
+    assert vb.trim[0] == vb.integ[0] and vb.trim[1] == 0.0 != vb.integ[1]
+
+
+def test_the_catch_keeps_the_reference_within_the_psi_ref_limit_and_start_values_are_checked():
+    cfg = CC.load_control_config()
+    cas = CC.build_cascade(cfg)
+    bal = cas.balance
+    assert bal.reference_limit == cas.velocity.limit == pytest.approx(math.radians(3.0))
+    seen = []
+    step = bal.lti.step
+    bal.lti.step = lambda e: seen.append(e) or step(e)
+    bal.reset()
+    psi = math.radians(-9.5)
+    for _ in range(4):  # a catch from -9.5 deg with psi_ref at -3 deg: -4 deg before
+        bal.step(math.radians(-3.0), psi)
+    refs = [math.degrees(e + psi) for e in seen]
+    assert refs == [pytest.approx(-3.0)] * 4
+    for key, value, words in (("balance", {"catch_offset_deg": 4.0}, "catch_offset_deg=4"),
+                              ("velocity", {"initial_psi_ref_deg": 8.0},
+                               "initial_psi_ref_deg=8"),
+                              ("velocity", {"tracking_time_s": 0.005}, "tracking_time_s=0.005")):
+        with pytest.raises(ParamError, match=words):
+            CC.build_cascade(CC.load_control_config(overrides={"cascade": {key: value}}))
+
+
+def test_the_cascade_takes_batch_masks_for_the_walker_and_the_stop_ramp():
+    cfg = CC.load_control_config()
+    one = [CC.build_cascade(cfg) for _ in range(2)]
+    many = CC.build_cascade(cfg, batch=2)
+    flags = (True, False)
+    for k in range(30):
+        psi = 0.01 * math.sin(0.3 * k)
+        outs = []
+        for c, rel in zip(one, flags):
+            c.odometry(psi, 0.0, 0.0, 0.0, 0.01 * k, 0.01 * k, 0.4, 0.4)
+            outs.append(c.step(0.1, 0.0, walker_release=rel).v_psi)
+        many.odometry(np.full(2, psi), np.zeros(2), np.zeros(2), np.zeros(2), np.full(2, 0.01 * k),
+                      np.full(2, 0.01 * k), np.full(2, 0.4), np.full(2, 0.4))
+        got = many.step(np.full(2, 0.1), np.zeros(2), walker_release=np.array(flags)).v_psi
+        assert got.tolist() == outs
+
+
 def _gated_run(gate_deg, pitches, v_ff=0.1):
     """A velocity-loop cascade (w = 0: wheels and pitch rate still) fed ``pitches``; per sample
     (was the balance voltage saturated after the previous sample, psi_ref, integrator)."""

@@ -22,7 +22,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ._util import ParamError, check_keys, choice, is_batch, number
+from ._util import ParamError, check_keys, choice, is_batch, number, sat
 from .lti import ANTI_WINDUP, SaturatedLTI, prepare
 
 KEYS = ("voltage_limit_v", "anti_windup", "aw_q", "aw_r", "catch_threshold_deg",
@@ -45,6 +45,9 @@ class BalanceLoop:
         self.catch_threshold = float(catch_threshold_rad)
         self.catch_offset = float(catch_offset_rad)
         self.catch_samples = round(catch_time_s / self.dt) if catch_offset_rad > 0.0 else 0
+        # |psi_ref + catch| <= this (CascadeCore sets the velocity loop's psi_ref limit: the
+        # offset on a psi_ref at -3 deg gave the controller -4 deg, 10 deg of offset -13 deg)
+        self.reference_limit = math.inf
         self.reset()
 
     @classmethod
@@ -87,7 +90,7 @@ class BalanceLoop:
             self.catch_left = self.catch_samples
         if self.catch_left:
             self.catch_left -= 1
-            psi_ref = psi_ref + self.catch
+            psi_ref = sat(psi_ref + self.catch, self.reference_limit)
         return self.lti.step(psi_ref - psi)
 
     @property

@@ -17,7 +17,9 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, NamedTuple
 
-from ._util import ParamError, check_keys, number
+import numpy as np
+
+from ._util import ParamError, check_keys, is_batch, number
 from .balance import BalanceLoop
 from .odometry import Odometry, OdomState
 from .position import PositionLoop
@@ -80,6 +82,11 @@ class CascadeCore:
         bal = BalanceLoop.from_params(params["balance"], balance_controller, design_cfg, batch)
         kp, ki = velocity_pi(design_cfg)
         vel = VelocityLoop.from_params(params["velocity"], kp, ki, bal.dt, batch)
+        bal.reference_limit = vel.limit  # the catch's offset keeps |reference| <= the limit
+        if bal.catch_offset > vel.limit:
+            raise ParamError(f"cascade.balance.catch_offset_deg={math.degrees(bal.catch_offset):g}:"
+                             " beyond cascade.velocity.psi_ref_limit_deg="
+                             f"{math.degrees(vel.limit):g} (the reference is held within it)")
         pos = PositionLoop.from_params(params["position"], position_p(design_cfg), bal.dt, batch)
         where = "cascade"
         gate = number(params, "outer_gate_deg", where, 0, 90, hi_open=True)
@@ -111,11 +118,12 @@ class CascadeCore:
 
     def odometry_without_wheels(self, psi, dpsi, phi, dphi) -> OdomState:
         """Phase 1 of a sample whose wheel angles never came: the speed carried on by the pitch
-        (``pitch_to_accel_mps2`` = kappa of w' = kappa (psi - b), the velocity loop's integrator
-        as the balance point b, w the momentum speed of ``momentum_lever_m``), so the loops can
-        bring the robot to a controlled stop while the encoders are stale."""
+        (``pitch_to_accel_mps2`` = kappa of w' = kappa (psi - b), the balance point b the
+        velocity loop's integrator of its last unsaturated sample, ``VelocityLoop.trim``, w the
+        momentum speed of ``momentum_lever_m``), so the loops can bring the robot to a
+        controlled stop while the encoders are stale."""
         self._od = self.odom.step_without_wheels(psi, dpsi, phi, dphi, self.pitch_to_accel,
-                                                 self.velocity.integ, self.dt, self.lever)
+                                                 self.velocity.trim, self.dt, self.lever)
         self._wheels = False
         return self._od
 
@@ -130,15 +138,18 @@ class CascadeCore:
         point that follows it in the ramp let the robot run away (0.6 m/s within 6 s).
         walker_release: False while the walker may still push in the ramp (hands on the grips),
         so a walk that ends then keeps the lean learnt against the push (cores/velocity.py)."""
+        batch = is_batch(walker_release) or is_batch(stop_ramp)
         if stop_ramp is None:
-            stop_ramp = not walker_release
+            stop_ramp = np.logical_not(walker_release) if batch else not walker_release
         od = self._od
         if od is None:
             raise ParamError("cascade: step() before odometry() of this sample")
         self._od = None
         w = od.v + self.lever * od.pitch_rate if self.lever else od.v
         if self.loops == "position":
-            v_ref = self.position.step(od.s, v_ff, e_p, w, not stop_ramp or self._wheels)
+            follow = np.logical_or(np.logical_not(stop_ramp), self._wheels) if batch else \
+                (not stop_ramp or self._wheels)
+            v_ref = self.position.step(od.s, v_ff, e_p, w, follow)
         else:
             v_ref = v_ff + 0.0 * od.s
         if self.loops == "balance":

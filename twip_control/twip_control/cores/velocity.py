@@ -42,7 +42,13 @@ class VelocityLoop:
         self.kp, self.ki, self.dt = float(kp), float(ki), float(dt)
         self.limit = float(psi_ref_limit_rad)
         self.tt = float(tracking_time_s)
+        if not self.tt >= 0.5 * self.dt:  # a back-calculation gain above 2: psi_ref chatters
+            raise ParamError(f"cascade.velocity.tracking_time_s={tracking_time_s!r}: must be at "
+                             f"least half the sample time ({0.5 * self.dt:g} s), or 0")
         self.i0 = float(initial_psi_ref_rad)
+        if abs(self.i0) > self.limit:
+            raise ParamError(f"cascade.velocity.initial_psi_ref_deg={math.degrees(self.i0):g}: "
+                             f"beyond psi_ref_limit_deg={math.degrees(self.limit):g}")
         self.alpha = self.dt / (speed_filter_tc_s + self.dt)  # 1 = no filter
         self.restore_after_walk = bool(restore_balance_point_after_walk)
         self.batch = batch
@@ -71,6 +77,11 @@ class VelocityLoop:
             self.batch = batch
         self.integ = as_state(self.i0, self.batch)
         self.psi_ref = self.integ
+        # the balance-point estimate of a stale-encoder bridge (CascadeCore): the integrator of
+        # the last sample whose psi_ref was not saturated or held. The back-calculation settles
+        # the integrator beyond the limit while saturated (1.4-7 deg in a 30 N push, balance
+        # point 1 deg), and a bridge that took it as the trim read the speed 0.55 m/s off in 2 s
+        self.trim = self.integ
         self.v_f = None
         self.walking = False   # bool or (N,) mask: the last sample's walk command was non-zero
         self.rest_integ = self.integ  # the integrator when the current walk began
@@ -95,6 +106,7 @@ class VelocityLoop:
             self.rest_integ = where(store, self.integ, self.rest_integ)
             if self.restore_after_walk:
                 self.integ = where(end, self.rest_integ, self.integ)
+                self.trim = where(end, self.integ, self.trim)
         else:  # one plant's flags: plain conditionals
             begin, ended = walking and not self.walking, self.walking and not walking
             end = ended and restore
@@ -104,7 +116,7 @@ class VelocityLoop:
             if store:
                 self.rest_integ = self.integ
             if end and self.restore_after_walk:
-                self.integ = self.rest_integ
+                self.integ = self.trim = self.rest_integ
         self.walking = walking
 
     def step(self, v_ref, v, hold=False):
@@ -119,9 +131,13 @@ class VelocityLoop:
         raw = self.kp * e + self.integ
         out = sat(raw, self.limit)
         integ = self.integ + self.dt * (self.ki * e + (out - raw) / self.tt)
+        free = raw == out  # inside the limit
         if hold is not False:
             out = where(hold, self.psi_ref, out)
             integ = where(hold, self.integ, integ)
+            free = np.logical_and(free, np.logical_not(hold)) if is_batch(free) or \
+                is_batch(hold) else (free and not hold)
         self.integ = integ
+        self.trim = where(free, sat(integ, self.limit), self.trim)
         self.psi_ref = out
         return out
