@@ -117,6 +117,32 @@ def test_stamp_0_messages_in_a_wall_clock_bag_are_skipped_with_a_warning(tmp_pat
     assert n == 2 * N + 3 and secs == pytest.approx((N - 1) * T_NS / 1e9 / 10, abs=0.006)
 
 
+def test_messages_without_a_stamp_go_at_the_stamp_recorded_before_them(tmp_path):
+    """The e-stop levels (std_msgs/Bool) have no header: every e-stop fault run's bag was
+    refused ("Bool has no header stamp")."""
+    from std_msgs.msg import Bool
+    w = BagWriter(tmp_path / "estop")
+    for k in ("clock", "hands_left", "hardware_estop"):
+        t = contract.topic(k)
+        w.add_topic(t.name, t.msg_type, [md.qos_dict(qos_profile(t))])
+    t0 = time.time_ns()
+    for i in range(N):
+        log = t0 + i * T_NS
+        w.write(contract.topic("clock").name, serialize_message(cv.clock_to_msg(i * T_NS)), log)
+        w.write(contract.topic("hands_left").name,
+                serialize_message(cv.force_to_msg("hands_left", i * T_NS, 1.0)), log)
+        if i in (0, 40, 60):
+            w.write(contract.topic("hardware_estop").name,
+                    serialize_message(Bool(data=i == 40)), log + 1)
+    w.close()
+    out = _replay(tmp_path / "estop")
+    assert out.returncode == 0, out.stderr
+    assert "/safety/hardware_estop (3): message(s) of a type without a stamp" in out.stderr
+    n, topics, secs = _plan(out.stderr)
+    assert (n, topics) == (2 * N + 3, 3)
+    assert secs == pytest.approx((N - 1) * T_NS / 1e9 / 10, abs=0.006)  # the timeline unchanged
+
+
 class _M:
     def __init__(self, topic, log):
         self.topic, self.log_time = topic, log

@@ -6,7 +6,9 @@ the run. Timing:
 - ``receive`` (default, as ``ros2 bag play``): the bag's log times, i.e. when the recorder got
   each message on the wall clock.
 - ``stamp``: the header stamps (``/clock``: its time), i.e. the simulation timeline. Use this for
-  bags of lockstep runs, which were recorded faster than real time.
+  bags of lockstep runs, which were recorded faster than real time. A message of a type
+  without a stamp (the e-stop levels, std_msgs/Bool) goes at the stamp of the message recorded
+  before it, with a note naming the topics.
 ``--rate R`` plays R times faster. Each topic is published with its contract QoS (or, for a
 topic outside the contract, the QoS the bag recorded as offered). A footer-less bag is read
 through a recovered copy and left as it is (``twip bag reindex`` repairs it in place).
@@ -37,13 +39,14 @@ LATE_MATCH_DEPTH_MAX = 1000
 ACK_WAIT_S = 10.0
 
 
-def message_time(msg) -> int:
-    """The simulation time of a decoded message (header stamp, or a Clock's time), ns."""
+def message_time(msg) -> int | None:
+    """The simulation time of a decoded message (header stamp, or a Clock's time), ns; None
+    for a message type without one (std_msgs/Bool: the e-stop levels)."""
     st = getattr(getattr(msg, "header", None), "stamp", None)
     if st is None:
         st = getattr(msg, "clock", None)
     if st is None:
-        raise ValueError(f"{type(msg).__name__} has no header stamp: use --timing receive")
+        return None
     return int(st.sec) * 1_000_000_000 + int(st.nanosec)
 
 
@@ -246,14 +249,33 @@ def _stamped(reader, names):
 
     from twip_bringup.bag.reader import msg_class
     pairs, bad, first = [], {}, {}
-    for bm in reader.messages(names):
+    unstamped = collections.Counter()
+    for bm in reader.messages(names):  # in log order
         try:
             m = deserialize_message(bm.data, msg_class(bm.msg_type))
         except Exception as e:  # noqa: BLE001 - whatever the reason, it has no usable stamp
             bad[bm.topic] = bad.get(bm.topic, 0) + 1
             first.setdefault(bm.topic, f"log time {bm.log_time / 1e9:.6f} s: {e}")
             continue
-        pairs.append((bm, message_time(m)))
+        t = message_time(m)
+        if t is None:
+            unstamped[bm.topic] += 1
+        pairs.append((bm, t))
+    if unstamped:
+        # a type without a stamp (the e-stop levels, std_msgs/Bool) goes at the stamp of the
+        # message logged before it (the first stamp, if it came first): the bag of every
+        # e-stop fault run was refused ("Bool has no header stamp")
+        stamps = [t for _, t in pairs if t is not None]
+        last = stamps[0] if stamps else 0
+        for i, (bm, t) in enumerate(pairs):
+            if t is None:
+                pairs[i] = (bm, last)
+            else:
+                last = t
+        print("twip replay: note: --timing stamp: " + ", ".join(
+            f"{t} ({n})" for t, n in sorted(unstamped.items())) + ": message(s) of a type "
+              "without a stamp, placed at the stamp of the message recorded before each",
+              file=sys.stderr)
     for t, n in sorted(bad.items()):
         print(f"twip replay: {t}: {n} message(s) cannot be decoded, so they have no stamp for "
               f"--timing stamp (first: {first[t]}); --timing receive republishes them as "
