@@ -213,6 +213,15 @@ def test_sensor_reset_is_detected_from_the_sample_and_reconfigured(rig):
     assert backend.counters()["configures"] == 2
 
 
+def test_a_sensor_left_on_register_page_1_is_configured(rig):
+    # another host (a calibration tool) left page 1 selected: OPR_MODE is not writable there,
+    # and the configuration was refused on every attempt until PAGE_ID went first
+    body, emu, backend = rig
+    emu.select_page(1)
+    assert_matches(read_until(backend), body.state)
+    assert emu.page == 0 and backend.counters()["configures"] == 1
+
+
 def test_unplug_and_replug_reconnects_without_restart(rig):
     body, emu, backend = rig
     read_until(backend)

@@ -104,3 +104,14 @@ def test_fsr_driver_inverts_the_sensor_curve():
         c.force(float("nan"))
     b = c.force(np.array([0.0, float(c.counts(15.0))]))
     assert b[0] == 0.0 and b[1] == pytest.approx(15.0)
+    # no ADC code below 0 or above full scale: refused, scalar and batch alike (-50 read 0 N,
+    # and the batch clipped +inf to full scale while the scalar path raised)
+    for bad in (-50.0, 4096.0, math.inf):
+        with pytest.raises(ValueError, match="outside 0..4095"):
+            c.force(bad)
+        with pytest.raises(ValueError, match="outside 0..4095"):
+            c.force(np.array([100.0, bad]))
+    # min_counts 0 (allowed): 0 counts is 0 N, not a division by zero
+    z = FsrCurve(min_counts=0.0)
+    assert z.force(0.0) == 0.0 and z.force(np.array([0.0, 1.0]))[0] == 0.0
+    assert z.force(1.0) > 0.0

@@ -52,20 +52,22 @@ class FsrCurve:
         return self.n * self.rm / (self.rm + r)
 
     def force(self, counts: float) -> float:
-        """Force (N) from ADC counts (the driver's conversion); arrays: a batch."""
+        """Force (N) from ADC counts (the driver's conversion); arrays: a batch. A reading
+        outside 0 .. adc_full_scale (or not finite) is no ADC code: refused (ValueError naming
+        it). 0 counts, and any below ``min_counts``, read 0 N (min_counts 0 divided by 0)."""
         if isinstance(counts, np.ndarray):
-            c = np.minimum(np.asarray(counts, float), self.n - 0.5)
-            if not np.all(np.isfinite(c)):
-                raise ValueError("fsr: non-finite ADC reading in batch")
-            ok = c >= self.min_counts
+            c = np.asarray(counts, float)
+            if not np.all((c >= 0.0) & (c <= self.n)):  # NaN fails too
+                raise ValueError(f"fsr: ADC reading outside 0..{self.n:g} or not finite in batch")
+            c = np.minimum(c, self.n - 0.5)
+            ok = (c >= self.min_counts) & (c > 0.0)
             r = self.rm * (self.n / np.where(ok, c, 1.0) - 1.0)
             return np.where(ok, self.fref * (self.rref / r) ** (1.0 / self.alpha), 0.0)
-        if counts < self.min_counts:
-            if counts == counts and counts != -math.inf:
-                return 0.0
-            raise ValueError(f"fsr: ADC reading {counts!r} is not finite")
-        if not counts < math.inf:
-            raise ValueError(f"fsr: ADC reading {counts!r} is not finite")
+        if not 0.0 <= counts <= self.n:
+            raise ValueError(f"fsr: ADC reading {counts!r} is outside 0..{self.n:g} (or not "
+                             "finite): no ADC code")
+        if counts < self.min_counts or counts == 0.0:
+            return 0.0
         c = min(counts, self.n - 0.5)
         r = self.rm * (self.n / c - 1.0)
         return self.fref * (self.rref / r) ** (1.0 / self.alpha)

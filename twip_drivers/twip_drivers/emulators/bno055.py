@@ -7,7 +7,9 @@ and data scaled by whatever units the host selected. The attitude comes from a s
 callback (REP 103 body values), so the plant simulator can sit behind the emulated sensor.
 
 Fault injection: garbage bytes before the next answers, BUS_OVER_RUN_ERROR for the next reads,
-silence (no answer), a sensor reset (back to CONFIGMODE), unplug/replug (a power cycle).
+silence (no answer), a sensor reset (back to CONFIGMODE), unplug/replug (a power cycle), the
+register map left on page 1 (``select_page``: another host, a calibration tool; on page 1 only
+PAGE_ID is writable here, and the page-0 registers read 0).
 
 Emulator choices where the data sheet is silent (docs/protocol.md): a write to a config-only
 register outside CONFIGMODE answers WRITE_FAIL; a partial command idle for 30 ms answers
@@ -70,6 +72,12 @@ class Bno055Emulator(PtyDevice):
         with self._faults:
             self._silent += commands
 
+    def select_page(self, page: int) -> None:
+        """The register map page another host left selected (PAGE_ID, 0 or 1)."""
+        with self._lock:
+            self.page = int(page) & 1
+            self.regs[bp.PAGE_ID] = self.page
+
     def reset_sensor(self) -> None:
         """Power-on reset (brown-out, SYS_TRIGGER RST_SYS): back to CONFIGMODE."""
         with self._lock:
@@ -87,6 +95,7 @@ class Bno055Emulator(PtyDevice):
         regs[bp.UNIT_SEL] = 0x80  # the register map's reset value (Table 4-2)
         regs[bp.OPR_MODE] = bp.Mode.CONFIGMODE
         self.regs = regs
+        self.page = 0
         self._rx = bytearray()
         self._rx_t = 0.0
 
@@ -175,6 +184,9 @@ class Bno055Emulator(PtyDevice):
             return self._status(bp.Status.MAX_LENGTH_ERROR)
         if reg + length > bp.REGISTER_COUNT:
             return self._status(bp.Status.REGMAP_INVALID_ADDRESS)
+        if self.page:  # page 1's registers are not modelled: 0, but PAGE_ID itself
+            data = bytes(self.page if a == bp.PAGE_ID else 0 for a in range(reg, reg + length))
+            return self._answer(bytes([bp.RESP_READ, length]) + data)
         self._fill_data()
         self._answer(bytes([bp.RESP_READ, length]) + bytes(self.regs[reg:reg + length]))
 
@@ -187,6 +199,8 @@ class Bno055Emulator(PtyDevice):
         if reg + len(data) > bp.REGISTER_COUNT:
             return self._status(bp.Status.REGMAP_INVALID_ADDRESS)
         addrs = range(reg, reg + len(data))
+        if self.page and any(a != bp.PAGE_ID for a in addrs):
+            return self._status(bp.Status.REGMAP_WRITE_DISABLED)
         if any(a not in WRITABLE for a in addrs):
             return self._status(bp.Status.REGMAP_WRITE_DISABLED)
         if self.mode != bp.Mode.CONFIGMODE and any(a in CONFIG_ONLY for a in addrs):
@@ -196,6 +210,8 @@ class Bno055Emulator(PtyDevice):
                 self._power_on()
                 return self._status(bp.Status.WRITE_SUCCESS)
             self.regs[a] = v
+            if a == bp.PAGE_ID:
+                self.page = v & 1
         self._status(bp.Status.WRITE_SUCCESS)
 
 

@@ -147,14 +147,16 @@ class Bno055Backend:
         return self._configured
 
     def configure(self) -> None:
-        """CONFIG mode, check the chip, page 0, units, then the fusion mode (section 3.3)."""
+        """Page 0, CONFIG mode, check the chip, units, then the fusion mode (section 3.3).
+        PAGE_ID first: it is on both pages, and with page 1 left selected the OPR_MODE write
+        was refused (REGMAP_WRITE_DISABLED) on every attempt, for good."""
         c = self.client
+        c.write(bp.PAGE_ID, b"\x00")
         c.write(bp.OPR_MODE, bytes([bp.Mode.CONFIGMODE]))
         self._sleep(bp.TO_CONFIG_S)
         chip = c.read(bp.CHIP_ID, 1)[0]
         if chip != bp.CHIP_ID_VALUE:
             raise Bno055Error(f"CHIP_ID 0x{chip:02X} is not a BNO055 (0x{bp.CHIP_ID_VALUE:02X})")
-        c.write(bp.PAGE_ID, b"\x00")
         c.write(bp.UNIT_SEL, bytes([bp.UNIT_SEL_VALUE]))
         unit = c.read(bp.UNIT_SEL, 1)[0]
         if unit & bp.UNIT_SEL_MASK != bp.UNIT_SEL_VALUE:
