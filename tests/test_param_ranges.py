@@ -114,6 +114,11 @@ def test_every_description_says_more_than_the_name(declared):
     ("safety_supervisor", "safety.supervisor.standstill_samples", 1, None),
     ("encoder_driver", "devices.encoder.counts_per_rev", 2, None),
     ("imu_bridge", "serial.pitch_sign", -1, 1),
+    # the table's (0, 60] s; a bridge's own lo 0 hid it (0 s was declared valid)
+    ("imu_bridge", "serial.response_timeout_s", POSITIVE, 60.0),
+    ("imu_bridge", "serial.read_budget_s", POSITIVE, 60.0),
+    ("mcu_bridge", "serial.max_silence_s", POSITIVE, 60.0),
+    ("imu_bridge", "serial.reopen_interval_s", 0.0, None),  # no table range: >= 0
 ])
 def test_advertised_ranges_are_what_the_cores_accept(declared, node, name, lo, hi):
     d = declared[node][name]

@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from twip_drivers.cores._params import DeviceParamError
 from twip_msgs_py import convert as cv
 from twip_msgs_py.node_tools import ConfigError, ParamSpec, ShellNode, declare_params
+from twip_msgs_py.units import has_name_range
 
 # counters whose growth means the line or the device misbehaved (WARN until they stop growing)
 FAULT_COUNTERS = ("serial_errors", "open_failures", "crc_errors", "length_errors",
@@ -50,8 +51,12 @@ def declare_serial(node: ShellNode, defaults: Mapping, file_values: Mapping) -> 
             continue
         if isinstance(defaults.get(k), float) and isinstance(v, int):
             v = float(v)
+        # a float without a range of its own in twip_msgs_py.units is >= 0; one with a range
+        # gets it (lo 0 here used to hide it: response_timeout_s 0 was declared valid)
+        tabled = has_name_range(f"serial.{k}")
         specs.append(ParamSpec(f"serial.{k}", v, f"serial device parameter {k} "
-                               "(docs/protocol.md)", lo=0.0 if isinstance(v, float) else None))
+                               "(docs/protocol.md)",
+                               lo=0.0 if isinstance(v, float) and not tabled else None))
     vals = {name[len("serial."):]: v for name, v in declare_params(node, specs).items()}
     for k, v in lists.items():
         p = node.declare_parameter(f"serial.{k}", v, ParameterDescriptor(
@@ -120,6 +125,11 @@ class BridgeNode(ShellNode):
         """Override: node-specific values besides the backend counters."""
         return {}
 
+    def fault_values(self) -> dict:
+        """Override: node-level counts of lost samples; /diagnostics WARNs while one grows, as
+        for the backend's FAULT_COUNTERS."""
+        return {}
+
     def publish_diagnostics(self, stamp_ns=None) -> None:
         stamp_ns = self.now_ns() if stamp_ns is None else stamp_ns
         counters = self.backend.counters() if self.backend is not None else {}
@@ -131,8 +141,9 @@ class BridgeNode(ShellNode):
         values.update({f"serial.{k}": v for k, v in counters.items()})
         values.update(self.bridge_values())
         prev = getattr(self, "_prev_faults", {})
-        grew = sorted(k for k in FAULT_COUNTERS if counters.get(k, 0) > prev.get(k, 0))
-        self._prev_faults = {k: counters.get(k, 0) for k in FAULT_COUNTERS}
+        faults = {**{k: counters.get(k, 0) for k in FAULT_COUNTERS}, **self.fault_values()}
+        grew = sorted(k for k, v in faults.items() if v > prev.get(k, 0))
+        self._prev_faults = faults
         dev_err = (getattr(self.backend, "last_error", "") or
                    (self.backend.link.last_error if self.backend is not None else ""))
         level, message = self.diagnostics_level()  # the shared rules (ShellNode)

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import sys
 
+from diagnostic_msgs.msg import DiagnosticStatus
+
 from twip_control.cores.config import load_control_config
 from twip_drivers.backends.sim import SimBackend
 from twip_drivers.cores.encoder import EncoderConverter
@@ -72,6 +74,15 @@ class EncoderDriver(ShellNode):
             return
         self.pub.publish(msg)
         self.tick_diagnostics(s.stamp_ns)
+
+
+    def diagnostics_level(self) -> tuple:
+        """The shared rules, and WARN once a reading had to re-anchor (a gap: lost samples),
+        as a rejected one does."""
+        level, message = super().diagnostics_level()
+        if level == DiagnosticStatus.OK and self.counts.get("encoder.reanchored"):
+            return DiagnosticStatus.WARN, self.last_error
+        return level, message
 
 
 def main(args=None) -> int:

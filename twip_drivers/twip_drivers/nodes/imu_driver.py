@@ -1,7 +1,8 @@
 """imu_driver node: device IMU reading (BNO055 quaternion + gyro) -> body attitude and rates.
 
 Thin shell over twip_drivers.cores.imu.ImuConverter; the output wire format is the core's
-``to_wire`` (orientation = pitch_yaw_to_quat(psi, phi), angular_velocity = (0, dpsi, dphi)).
+``to_wire`` (orientation = pitch_yaw_to_quat(psi, phi), angular_velocity = the body rates
+(-sin psi dphi, dpsi, cos psi dphi) in base_link).
 """
 from __future__ import annotations
 

@@ -71,7 +71,7 @@ class McuBridge(BridgeNode):
         self.stamper = ClockStamper(self.period_ns)
         self._t_first = None
         for k in ("device_encoders.published", "stamp_out_of_order",
-                  "watchdog.zero_sent", "motor_cmd.sent", "motor_cmd.refused",
+                  "watchdog.zero_sent", "motor_cmd.sent", "motor_cmd.rejected",
                   "motor_cmd.not_sent"):
             self.count(k, 0)
         # under sim time the plant streams only once it runs: read only after the first /clock
@@ -106,12 +106,22 @@ class McuBridge(BridgeNode):
                 stamp = mcu_time_stamp(r.mcu_time_us, now, self.period_ns)
                 if stamp <= self.last_stamp:  # a repeated or older sample: never published twice
                     self.count("stamp_out_of_order")
+                    self.get_logger().warning(
+                        f"MCU frame of mcu_time {r.mcu_time_us} us maps to the stamp "
+                        f"{stamp / 1e9:.3f} s, not after the last published "
+                        f"{self.last_stamp / 1e9:.3f} s: dropped", throttle_duration_sec=1.0)
                 else:
                     self._publish(stamp, r)
             return
+        merged = self.stamper.counts["stamp_merged"]
         for stamp, reading in (self.stamper.tick(now) if r is None
                                else self.stamper.arrive(now, r)):
             self._publish(stamp, reading)
+        if self.stamper.counts["stamp_merged"] > merged:
+            self.get_logger().warning(
+                "two MCU frames in one control period (stamp_source clock: the MCU's clock "
+                "runs fast, or the link bunches frames): the older one is dropped, and the "
+                "next wheel rate spans both", throttle_duration_sec=1.0)
 
     def _hardware_estop(self, asserted: bool) -> None:
         """Publish the MCU's e-stop input when it changes (latched: a late supervisor gets it)."""
@@ -182,6 +192,10 @@ class McuBridge(BridgeNode):
             if self._send(0.0, 0.0, stamp // self.period_ns, False):
                 self.count("watchdog.zero_sent")
         self.tick_diagnostics(stamp)
+
+    def fault_values(self) -> dict:
+        return {"stamp_merged": self.stamper.counts["stamp_merged"],
+                "stamp_out_of_order": self.counts.get("stamp_out_of_order", 0)}
 
     def bridge_values(self) -> dict:
         out = {f"watchdog.{k}": v for k, v in self.watchdog.counters.as_dict().items()}
