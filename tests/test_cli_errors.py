@@ -431,3 +431,16 @@ def test_output_cut_short_by_the_reader_is_not_an_error():
     finally:
         os.close(w_fd)
     assert r.returncode == 0 and r.stderr == "", (r.returncode, r.stderr)
+
+
+def test_a_faults_file_that_is_not_utf8_is_named_and_teleop_help_lists_its_keys(tmp_path,
+                                                                                capsys):
+    bad = tmp_path / "f.json"
+    bad.write_bytes(b"\xff\xfe")
+    rc, err = _run(["launch", "--faults", str(bad)], capsys)
+    assert rc == 2 and "--faults" in err and "cannot be read as UTF-8" in err, err
+    with pytest.raises(SystemExit) as e:  # --help exits 0 after printing
+        main(["teleop", "--help"])
+    out = capsys.readouterr().out
+    assert e.value.code == 0
+    assert "space           let go" in out and "e               e-stop" in out, out

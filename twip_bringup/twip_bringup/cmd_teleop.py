@@ -120,7 +120,14 @@ class HandForces:
 
 def add_parser(sub):
     from twip_bringup import cli_types as T
-    p = sub.add_parser("teleop", help="keyboard handrail forces for an interactive graph")
+    import argparse
+    doc = __doc__ or ""
+    keys = doc[doc.find("Keys"):doc.find("Why a steady rate")].rstrip()  # the key table above
+    p = sub.add_parser("teleop", help="keyboard handrail forces for an interactive graph",
+                       description="The user's hands on the handrail, from the keyboard: "
+                       "grip forces on /sim/hands/left and right for a running `interactive` "
+                       "graph.", epilog=keys or None,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--rate", type=T.float_in(0.5, 1000.0), default=20.0,
                    help="publish rate, Hz, in [0.5, 1000] (default 20)")
     p.add_argument("--step", type=T.positive_float, default=1.0,

@@ -121,7 +121,11 @@ class FaultProgram:
                 path = pathlib.Path(text)
                 if not path.is_file():
                     raise FaultError(f"faults={spec!r}: neither a JSON list nor a file")
-                text = path.read_text()
+                try:
+                    text = path.read_text(encoding="utf-8")
+                except (OSError, UnicodeDecodeError) as e:
+                    raise FaultError(f"faults file {str(path)!r}: cannot be read as UTF-8 text "
+                                     f"({e})") from None
                 import yaml
                 try:
                     spec = (yaml.safe_load(text) if path.suffix in (".yaml", ".yml")
