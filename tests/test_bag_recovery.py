@@ -278,6 +278,17 @@ def test_a_damaged_chunk_is_skipped_the_chunks_after_it_kept_and_the_original_to
         assert sum(1 for _ in rr.messages()) == len(got)
 
 
+def test_reindex_force_of_a_complete_bag_drops_nothing_and_says_so(complete_bag, tmp_path):
+    # the old summary and footer were counted as "dropped trailing bytes" (32480 of them)
+    work = tmp_path / "force"
+    shutil.copytree(complete_bag, work)
+    full = _file_order(complete_bag)
+    rep = reindex.reindex(work, force=True)
+    assert rep.bytes_dropped == 0 and rep.skipped == [] and rep.kept == []
+    assert "nothing dropped" in rep.summary() and "dropped 0" not in rep.summary()
+    assert _file_order(work) == full
+
+
 def test_an_unreadable_metadata_yaml_is_kept_before_a_new_one_is_written(complete_bag, tmp_path):
     work = tmp_path / "meta"
     _truncated_copy(complete_bag, work, 0.5)  # a torn tail only: no copy of the .mcap

@@ -50,11 +50,15 @@ class ReindexReport:
     topics: dict  # name -> message count
     skipped: list = dataclasses.field(default_factory=list)  # (offset, bytes) of damaged records
     kept: list = dataclasses.field(default_factory=list)  # originals kept beside (*.orig)
+    data_end: bool = False  # the scan reached the data section's end (a complete file, forced)
 
     def summary(self) -> str:
         if self.was_complete:
             return f"{self.path}: complete, {self.messages} messages, nothing to do"
-        text = (f"{self.path}: recovered {self.messages} messages on {len(self.topics)} "
+        text = (f"{self.path}: rewrote {self.messages} messages on {len(self.topics)} topics "
+                "with fresh indexes; nothing dropped") if self.data_end and \
+            not self.bytes_dropped else (
+                f"{self.path}: recovered {self.messages} messages on {len(self.topics)} "
                 f"topics; dropped {self.bytes_dropped} trailing bytes")
         if self.skipped:
             text += (f"; skipped {len(self.skipped)} damaged records "
@@ -161,9 +165,11 @@ def is_complete(path) -> bool:
 
 
 def _scan(data: bytes, path=""):
-    """The intact records of the data section, in file order, the offset where the scan ended,
-    the (offset, length) of the damaged records it skipped, and whether what follows the end
-    is only a torn record or zero fill (so leaving it out loses nothing)."""
+    """The intact records of the data section, in file order, the offset where the scan ended
+    (None when it reached the data section's end: the summary and footer that follow are
+    rebuilt, not dropped), the (offset, length) of the damaged records it skipped, and
+    whether what follows the end is only a torn record or zero fill (so leaving it out loses
+    nothing)."""
     if not data.startswith(MAGIC):
         raise ValueError(f"{path}: not an MCAP file (magic {data[:8]!r})")
     pos, out, skipped = len(MAGIC), [], []
@@ -172,7 +178,9 @@ def _scan(data: bytes, path=""):
         op = data[pos]
         (length,) = struct.unpack_from("<Q", data, pos + 1)
         end = pos + 9 + length
-        if end > len(data) or op == Opcode.DATA_END or op == Opcode.FOOTER:
+        if op == Opcode.DATA_END or op == Opcode.FOOTER:  # a complete data section
+            return out, None, skipped, True
+        if end > len(data):
             break
         body = ReadDataStream(io.BytesIO(data[pos + 9:end]))
         try:
@@ -251,6 +259,8 @@ def _reindex(bag, path: pathlib.Path, force: bool,
 
     data = path.read_bytes()
     records, end, skipped, torn_or_end = _scan(data, path)
+    data_end = end is None  # the summary and footer after it are rebuilt, not dropped
+    end = len(data) if data_end else end
     old_meta: Optional[dict] = None
     meta_unreadable = False
     if bag_dir is not None:
@@ -267,6 +277,7 @@ def _reindex(bag, path: pathlib.Path, force: bool,
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    report.data_end = data_end
     if dest is None and (skipped or not torn_or_end):
         report.kept.append(_keep_original(path))  # left out more than a torn tail: keep it
     os.replace(tmp, out)
