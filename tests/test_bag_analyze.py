@@ -338,3 +338,18 @@ def test_a_lost_odom_message_leaves_the_scenario_figures_finite(tmp_path):
     assert m["steady_speed_mps"] == pytest.approx(0.375, abs=0.005)
     assert m["turn_rate_dps"] == pytest.approx(-15.0, abs=0.3)
     assert m["final_psi_ref_deg"] is None  # no /cascade/state in this bag: null, not NaN
+
+
+def test_an_interactive_bag_gets_the_final_figures_the_launch_summary_gives(tmp_path):
+    # `interactive` is plant_sim's scenario, not in the script registry: analyze gave none of
+    # the final figures `twip launch` printed for the same run
+    from twip_msgs_py import convert as cv
+
+    def msgs(i, ns):
+        psi = math.radians(1.0)
+        od = cv.OdomSample(ns, 0.1 * i * 0.025, 0.0, 0.0, 0.1, 0.0, psi, 0.0)
+        return {"imu": cv.imu_to_msg(ns, cv.pitch_yaw_to_quat(psi, 0.0), (0.0, 0.0, 0.0)),
+                "odom": cv.odom_to_msg("odom", od)}
+    bag = _write_bag(tmp_path / "inter", "scenario=interactive", 400, msgs)
+    m = _strict_json(_analyze(bag, "--source", "measured", "--json").stdout)["metrics"]
+    assert m["balanced"] is True and m["final_speed_mps"] == pytest.approx(0.1)

@@ -396,9 +396,11 @@ def scenario_figures(run: dict) -> dict:
     scenario's time windows are in sim time from there); {} otherwise."""
     from twip_sim import offline
     from twip_sim import scenarios as SC
-    if run["scenario"] not in SC.SCENARIOS or abs(run["t0_stamp"]) > 1e-9 or len(run["t"]) < 2:
+    from twip_sim.nodes.plant_sim import INTERACTIVE, get_scenario
+    known = run["scenario"] in SC.SCENARIOS or run["scenario"] == INTERACTIVE
+    if not known or abs(run["t0_stamp"]) > 1e-9 or len(run["t"]) < 2:
         return {}
-    sc = SC.get(run["scenario"])
+    sc = get_scenario(run["scenario"])  # interactive: no windows, the final figures only
     rec = figure_record(run)
     windows = offline.windows_within(sc.windows, float(rec["t"][-1]))
     res = offline.Result(sc.name, "bag", 0, run["balance_point_deg"] or 0.0,
