@@ -73,6 +73,25 @@ def test_rates_span_refused_readings_and_stale_stamps_are_refused(drv):
     assert drv.out[-1].position[0] == pytest.approx(1015 * SCALE)
 
 
+def test_a_message_the_contract_refuses_counts_among_the_spanned_readings(drv):
+    # a NaN count is refused by the contract's check before the handler: the next rate was 2x
+    from sensor_msgs.msg import JointState
+    w = 15 * SCALE / drv.dt
+    _feed(drv, 0, (100, 200))
+    _feed(drv, 1, (115, 215))
+    bad = cv.joints_to_msg("device_encoders", 2 * drv.period_ns, position=(130.0, 230.0))
+    bad.position = [float("nan"), 230.0]
+    assert isinstance(bad, JointState)
+    with pytest.raises(Exception):
+        drv._parse(bad)
+    _feed(drv, 3, (145, 245))
+    assert drv.out[-1].velocity == pytest.approx((w, w))  # over 2 periods, not 2x
+    # and a re-anchor WARNs on /diagnostics
+    from diagnostic_msgs.msg import DiagnosticStatus
+    _feed(drv, 10, (500, 500))
+    assert drv.diagnostics_level()[0] == DiagnosticStatus.WARN
+
+
 def test_a_refused_reading_is_logged_with_its_reason_and_warns_in_diagnostics(drv, capfd):
     from diagnostic_msgs.msg import DiagnosticStatus
     _feed(drv, 0, (100, 200))

@@ -2,7 +2,8 @@
 
 Thin shell over twip_drivers.cores.encoder.EncoderConverter (unwrapping, backward-difference rate).
 The rate spans the readings this node refused since the last accepted one (the ``glitch``
-fault's two impossible counts: 3 periods, not 3x the rate). It does not come from the stamps:
+fault's two impossible counts: 3 periods, not 3x the rate; a message the contract's check
+refuses counts too). It does not come from the stamps:
 with mcu_bridge's ``stamp_source: clock`` a stamp is the period a frame arrived in, so a slow MCU
 crystal or transport jitter leaves a period without a frame while the counts moved one MCU
 period (a rate from the stamps' distance read 0.5x). A reading lost on the way (DDS) is not
@@ -33,14 +34,20 @@ class EncoderDriver(ShellNode):
         self.core = build_core(self.get_name(), EncoderConverter.from_params, dev["encoder"],
                                self.dt)
         self.pub = self.publisher("joint_states")
-        self.backend = SimBackend(
-            self, "device_encoders",
-            lambda m, **kw: cv.joints_from_msg(m, "device_encoders", require=("position",), **kw),
-            self.on_reading)
+        self.backend = SimBackend(self, "device_encoders", self._parse, self.on_reading)
         self.last_stamp = None  # of the last reading the core accepted
         self.refused_since = 0  # readings the core refused since then
         self.count("device_encoders.stamp_not_newer", 0)
         self.count("encoder.reanchored", 0)
+
+    def _parse(self, m, **kw):
+        """The contract's check; a reading it refuses (NaN counts, a bad stamp) is a sample the
+        next rate spans too, as one the core refuses (it read 2x the rate after a NaN)."""
+        try:
+            return cv.joints_from_msg(m, "device_encoders", require=("position",), **kw)
+        except Exception:
+            self.refused_since += 1
+            raise
 
     def on_reading(self, s: cv.JointSample):
         self.mark_started()
