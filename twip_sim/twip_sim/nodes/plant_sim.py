@@ -426,6 +426,10 @@ class PlantSim(ShellNode):
         self.core.apply_and_advance(vl, vr, delay_s)
         self.k += 1
         self.tick_diagnostics(cv.sample_stamp_ns(k, self.period_ns))
+        if self.k % max(1, round(PROGRESS_S / self.dt)) == 0 and self.k < self.n:  # progress
+            of = f" of {self.n * self.dt:.0f} s" if self.n < 10 ** 7 else ""
+            self.get_logger().info(f"sim time {self.k * self.dt:.0f} s{of} (sample {self.k}), "
+                                   f"{self.missed_deadlines} missed deadlines so far")
         if self.k >= self.n:
             self.wall_s = time.perf_counter() - self.t_start_wall
             self.finishing_since = time.monotonic()
@@ -525,6 +529,7 @@ class PlantSim(ShellNode):
 
 
 _STATE_KEYS = ("psi_ref", "v_ref", "p_ref", "w")  # from /cascade/state
+PROGRESS_S = 10.0  # sim seconds between progress log lines (a long run says where it is)
 _REC_KEYS = ("t", "v_left", "v_right", "psi", "dpsi", "v", "p", "phi", "x", "y", "f_l_true",
              "f_r_true", "cmd_fresh") + _STATE_KEYS
 # timing columns (not simulation results; the lockstep == offline comparisons skip them):
