@@ -507,6 +507,14 @@ def test_config_errors_name_the_key():
         CC.load_control_config(overrides={"casade": {}})
 
 
+def test_the_balance_voltage_limit_may_not_exceed_what_the_mixer_applies():
+    # the anti-windup saw an unsaturated output the motors never got (balance 14 V, mixer 1.5)
+    with pytest.raises(ParamError, match=r"voltage_limit_v=5.0: .*2 x mixer.motor_voltage_limit_v=1.5"):
+        CC.load_control_config(overrides={"mixer": {"motor_voltage_limit_v": 1.5}})
+    cfg = CC.load_control_config(overrides={"mixer": {"motor_voltage_limit_v": 2.5}})
+    assert cfg["mixer"]["motor_voltage_limit_v"] == 2.5  # 2 x 2.5 = 5 V: allowed
+
+
 def test_cascade_phases_must_alternate():
     cas = CC.build_cascade(CC.load_control_config())
     with pytest.raises(ParamError, match="before odometry"):

@@ -49,7 +49,23 @@ def load_control_config(path=None, overrides: Mapping[str, Any] | None = None) -
         if node not in cfg:
             raise ParamError(f"control override: unknown node {node!r}; known: {NODES}")
         _merge(cfg[node], over, node)
+    check_across_nodes(cfg)
     return cfg
+
+
+def check_across_nodes(cfg: dict) -> None:
+    """Bounds that tie one node's parameters to another's (each node checks its own alone).
+
+    The balance loop's voltage limit must not exceed what the mixer applies of V_psi,
+    2 x ``motor_voltage_limit_v`` (Eq. 23-26 with per-motor saturation): beyond it the balance
+    loop's anti-windup sees an output that the motors never get, and its unstable mode winds
+    up. Values that are not numbers are left to the cores' own checks."""
+    v_bal = cfg.get("cascade", {}).get("balance", {}).get("voltage_limit_v")
+    v_mot = cfg.get("mixer", {}).get("motor_voltage_limit_v")
+    nums = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (v_bal, v_mot))
+    if nums and v_bal > 2.0 * v_mot:
+        raise ParamError(f"cascade.balance.voltage_limit_v={v_bal!r}: beyond what the mixer "
+                         f"applies of V_psi, 2 x mixer.motor_voltage_limit_v={v_mot!r}")
 
 
 def _merge(base: dict, over: Mapping, where: str) -> None:
