@@ -251,6 +251,8 @@ def test_joint_states_the_cascade_refuses_do_not_count_as_fresh_encoders(op):
      "parameter 'safety.supervisor.fall_angle_deg': 95.0 is outside (0, 45]"),
     ("safety.supervisor.engage_angle_deg:=30.0", "engage_angle_deg': 30.0 is outside (0, 10]"),
     ("late_periods:=0", "parameter 'late_periods': 0 is outside [1, 100]"),
+    # without the intent a stop stepped the walk command to 0 in one sample
+    ("pair_intent:=false", "pair_intent=false: without /handrail/intent"),
 ])
 def test_a_bad_parameter_stops_start_up_naming_the_key(arg, names):
     out = subprocess.run([sys.executable, "-m", "twip_control.nodes.supervisor", "--ros-args",

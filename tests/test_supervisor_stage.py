@@ -119,6 +119,10 @@ def test_supervisor_walk_limits_must_cover_the_intents():
                                        intent)
     with pytest.raises(ParamError, match="v_max_backward=0.1 .*walk_backward_limit_mps"):
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "v_max_backward": 0.1}), intent)
+    # go-to backs up to a goal it passed at up to its speed: 0.3 m/s against 0.2 backwards
+    fast = {**intent, "goto": {**intent["goto"], "max_speed_mps": 0.3}}
+    with pytest.raises(ParamError, match=r"v_max_backward=0.2 .*goto.max_speed_mps"):
+        check_walk_limits_cover_intent(WalkLimitParams(**ok), fast)
     assert intent["walk_decel_mps2"] == 0.8  # config/control.yaml
     with pytest.raises(ParamError, match=r"decel_max=0.5 .*walk_decel_mps2 \(0.8 in SI"):
         check_walk_limits_cover_intent(WalkLimitParams(**{**ok, "decel_max": 0.5}), intent)

@@ -38,13 +38,28 @@ def test_stale_or_out_of_order_stamp_is_refused():
     assert wd.counters.rejected_out_of_order == 1 and wd.output(1.01) == (1.0, 1.0)
 
 
+def test_a_command_stamped_far_ahead_is_refused_and_blocks_nothing():
+    # accepted, it became the reference of the order check: 8 healthy commands after it were
+    # refused as out of order, and the output went to 0 V (on this robot: a fall)
+    wd = CommandWatchdog(timeout=0.1)
+    assert wd.feed(1.0, (1.0, 1.0), stamp=1.0)
+    assert not wd.feed(1.01, (9.0, 9.0), stamp=6.0)
+    assert wd.counters.rejected_future == 1
+    for k in range(1, 9):
+        t = 1.0 + 0.025 * k
+        assert wd.feed(t, (2.0, 2.0), stamp=t)
+    assert wd.output(1.2) == (2.0, 2.0)
+    with pytest.raises(ParamError, match="beyond 0.5 s"):
+        CommandWatchdog(timeout=10.0)
+
+
 def test_a_stamped_command_ages_from_its_stamp_not_its_arrival():
     wd = CommandWatchdog(timeout=0.1)
     assert wd.feed(1.09, (1.0, 1.0), stamp=1.0)  # arrived 90 ms late: 10 ms left
     assert wd.output(1.1) == (1.0, 1.0)
     assert wd.output(1.1001) == (0.0, 0.0)  # counted from arrival it would last to 1.19
     # a stamp ahead of the arrival (the node clock lags /clock) gains nothing: from arrival
-    assert wd.feed(2.0, (2.0, 2.0), stamp=2.5)
+    assert wd.feed(2.0, (2.0, 2.0), stamp=2.05)  # (more than the timeout ahead: refused)
     assert wd.output(2.1) == (2.0, 2.0) and wd.output(2.1001) == (0.0, 0.0)
     assert wd.feed(3.0, (3.0, 3.0))  # no stamp: from its arrival, not the last one's stamp
     assert wd.output(3.1) == (3.0, 3.0) and wd.output(3.1001) == (0.0, 0.0)
@@ -210,3 +225,10 @@ def test_the_auto_arm_start_up_window_closes_for_good():
     assert s[2] == ("fallen", False) and s[3] == ("idle", False) and not s[4][1], s
     s = run([{"arm": True}, {"disarm": True}, {}])
     assert s[1] == ("idle", False) and not s[2][1], s
+    # an auto-arm refused for the robot's state (tilted past the engage angle at start): idle
+    # has no fall or stale-IMU rule, and the loops drove the robot from there all run
+    d = {"motors_enabled": False, "state": "idle", "estop": False, "stamp_ns": 0,
+         "refused": "arm refused: |pitch| 30.0 deg > engage_angle 5.0 deg"}
+    assert closes_window(d, False)
+    assert not closes_window({**d, "refused": "arm refused: no fresh IMU sample"}, False)
+    assert not closes_window({**d, "refused": ""}, False)

@@ -122,7 +122,8 @@ class SafetySupervisorNode(ShellNode):
             raise ConfigError(f"{NAME}: config/safety.yaml key {unknown[0]!r}: unknown")
         super().__init__(NAME, [
             ParamSpec("pair_intent", bool(cfg.get("pair_intent", True)), "pair "
-                      "/handrail/intent with the sensors of each sample (false: walk command 0)"),
+                      "/handrail/intent with the sensors of each sample (must be true: false fed the walk "
+                      "limiter 0, and a stop stepped the command to 0)"),
             ParamSpec("late_periods", int(cfg.get("late_periods", 1)), "a sample with missing "
                       "inputs is decided this many control periods after its stamp", lo=1,
                       hi=100),
@@ -139,6 +140,10 @@ class SafetySupervisorNode(ShellNode):
         from twip_control.safety.stage import check_walk_limits_cover_intent
         build_core(NAME, check_walk_limits_cover_intent, self.stage.limiter.p,
                    load_control_config()["handrail_intent"]["intent"])
+        if not self.p["pair_intent"]:  # the stop ramp would start from 0: a step, not a ramp
+            raise ConfigError(f"{NAME}: pair_intent=false: without /handrail/intent the "
+                              "supervisor's walk limiter is fed 0, and a protective stop then "
+                              "steps the walk command to 0 in one sample; it must be true")
         self.keys = SENSORS + (("intent",) if self.p["pair_intent"] else ())
         # an input that stopped is not waited for again in every sample (skip_absent): the
         # mixer pairs this decision, so a wait here delays every motor command

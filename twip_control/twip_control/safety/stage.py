@@ -111,6 +111,9 @@ def check_walk_limits_cover_intent(limits: WalkLimitParams, intent: Mapping[str,
              # down from the limiter's copy of them, which its limits must not clip)
              ("v_max_forward", limits.v_max_forward, "goto.max_speed_mps",
               float(intent["goto"]["max_speed_mps"])),
+             # go-to backs up to a goal it passed, at up to its speed limit (cores/goto.py)
+             ("v_max_backward", limits.v_max_backward, "goto.max_speed_mps",
+              float(intent["goto"]["max_speed_mps"])),
              ("yaw_rate_max", limits.yaw_rate_max, "goto.max_turn_rate_dps",
               math.radians(float(intent["goto"]["max_turn_rate_dps"]))),
              ("accel_max", limits.accel_max, "goto.max_accel_mps2",

@@ -23,10 +23,14 @@ class WatchdogCounters:
     rejected_nonfinite: int = 0  # a NaN/inf value: never applied
     rejected_stale: int = 0  # the command's stamp was already older than the timeout
     rejected_out_of_order: int = 0  # stamp not newer than the last accepted one
+    rejected_future: int = 0  # stamp more than the timeout ahead of the clock
     trips: int = 0  # fresh -> expired transitions (each one zeroed the output)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+MAX_TIMEOUT_S = 0.5  # a command watchdog that holds longer no longer protects (20 periods)
 
 
 class CommandWatchdog:
@@ -34,6 +38,9 @@ class CommandWatchdog:
 
     def __init__(self, timeout: float = 0.1, channels: int = 2, name: str = "watchdog"):
         self.timeout = positive(f"{name}.", "timeout", timeout)
+        if self.timeout > MAX_TIMEOUT_S:
+            raise ParamError(f"{name}={timeout!r}: beyond {MAX_TIMEOUT_S} s a dead controller's "
+                             "last voltage would be applied that long (issue 6: 0.1 s)")
         self.channels = count(f"{name}.", "channels", channels)
         self._zero = (0.0,) * self.channels
         self._values = self._zero
@@ -47,7 +54,8 @@ class CommandWatchdog:
         """Offer a command received at ``now`` (``stamp``: the sample it answers, same clock).
 
         Returns whether it was accepted. Non-finite values, a stamp already older than the
-        timeout and a stamp not newer than the last accepted one are refused (and counted).
+        timeout, one more than the timeout ahead of ``now`` and one not newer than the last
+        accepted one are refused (and counted).
         """
         vals = tuple(float(v) for v in values)
         if len(vals) != self.channels:
@@ -59,6 +67,11 @@ class CommandWatchdog:
         if stamp is not None:
             if not math.isfinite(stamp) or now - stamp > self.timeout + _EPS:
                 c.rejected_stale += 1
+                return False
+            if stamp - now > self.timeout + _EPS:
+                # as the reference of the order check it would refuse every healthy command
+                # until the clock caught up (one stamped 5 s ahead: 5 s of 0 V)
+                c.rejected_future += 1
                 return False
             if self._stamp is not None and stamp <= self._stamp:
                 c.rejected_out_of_order += 1

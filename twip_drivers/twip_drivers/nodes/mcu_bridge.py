@@ -39,7 +39,7 @@ def _specs(cfg: dict):
     return [
         ParamSpec("watchdog_timeout_s", float(cfg.get("watchdog_timeout_s", 0.1)),
                   "no fresh motor command within this: zero voltage, s (issue 6)",
-                  lo=1e-3, hi=10.0),
+                  lo=1e-3, hi=0.5),
         ParamSpec("stamp_source", str(cfg.get("stamp_source", "clock")),
                   "clock: the period of the node's clock when the frame arrives; mcu_time: the "
                   "frame's mcu_time_us on the control grid (the MCU's clock is the node's clock: "
