@@ -507,7 +507,7 @@ def test_twip_devices_emulate_and_probe(tmp_path):
     ("imu_bridge", "serial.pitch_sign:=0", "'serial.pitch_sign': 0 is not one of [-1, 1]"),
     ("mcu_bridge", "stamp_source:=gps", "'stamp_source': 'gps' is not one of"),
     ("mcu_bridge", "watchdog_timeout_s:=0.0",
-     "parameter 'watchdog_timeout_s': 0.0 is outside [0.001, 10]"),
+     "parameter 'watchdog_timeout_s': 0.0 is outside [0.001, 0.5]"),
 ])
 def test_a_bad_bridge_parameter_stops_start_up_naming_the_key(module, arg, names):
     out = subprocess.run([sys.executable, "-m", f"twip_drivers.nodes.{module}", "--ros-args",
