@@ -7,6 +7,7 @@ subscriber process reports the forces that arrive.
 import os
 import re
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -76,11 +77,17 @@ def test_teleop_in_a_pty_drives_the_hand_topics(listener):
 
         def estops():
             return [it["data"] for it in listener.snapshot() if it.get("key") == "estop"]
-        assert estops() == []  # only on a change, never at the steady rate
-        os.write(master, b"ee")  # held (auto-repeat): asserted once, stays asserted
-        wait_for(lambda: estops() == [True], what=f"the e-stop asserted, got {estops()}")
+        assert estops() == []  # nothing while released, not even at the steady rate
+        os.write(master, b"ee")  # held (auto-repeat): asserted, stays asserted
+        # the level again at the steady rate while asserted: a supervisor that (re)starts or
+        # matches late hears it (the topic is volatile; published once, it never did)
+        wait_for(lambda: len(estops()) >= 3, what=f"the e-stop asserted, got {estops()}")
+        assert set(estops()) == {True}
         os.write(master, b"rr")
-        wait_for(lambda: estops() == [True, False], what=f"the e-stop released, got {estops()}")
+        wait_for(lambda: estops()[-1] is False, what=f"the e-stop released, got {estops()}")
+        n = len(estops())
+        time.sleep(0.3)  # a release is published once: no level after it
+        assert estops()[n - 1:] == [False] and estops().count(False) == 1
         os.write(master, b"q")
         assert proc.wait(timeout=15) == 0
     finally:

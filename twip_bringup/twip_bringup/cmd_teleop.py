@@ -18,9 +18,11 @@ Keys (a plain terminal or tmux; termios cbreak mode, no curses):
   q / Ctrl-C      quit (publishes a final let-go first; an asserted e-stop stays asserted)
 The status line shows F_l, F_r, their sum F (Eq. 32 before its 2 N dead zone), F_r - F_l and
 E-STOP while asserted ("no supervisor!" when nothing subscribes, so the press reached nobody).
-The e-stop is published on a change, not at the steady rate. It is one level per topic: a
-release here clears /safety/estop whoever asserted it (the supervisor's ~/estop service is a
-separate latch).
+The e-stop is published on a change, and while asserted at the steady rate too: the topic is
+volatile (a `ros2 topic pub` of it must match), so a supervisor that starts, restarts or
+matches after the press hears the level within a period (published once, it never did). A
+release is published once. It is one level per topic: a release here clears /safety/estop
+whoever asserted it (the supervisor's ~/estop service is a separate latch).
 
 Why a steady rate rather than on key press: the plant simulator holds the latest force, and a
 steady stream makes a dead operator station visible (watchdogs see the stream stop).
@@ -204,6 +206,8 @@ def run(args) -> int:
             now = time.monotonic()
             if now >= next_t:
                 publish()
+                if estop:  # the level again while asserted: a supervisor that (re)starts or
+                    pub_estop.publish(Bool(data=True))  # matches late hears it (volatile QoS)
                 next_t += period
                 if next_t < now:  # fell behind (suspended terminal): do not burst
                     next_t = now + period
