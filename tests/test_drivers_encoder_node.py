@@ -104,6 +104,28 @@ def test_a_refused_reading_is_logged_with_its_reason_and_warns_in_diagnostics(dr
     assert drv.diagnostics_level() == (DiagnosticStatus.WARN, drv.last_error)
 
 
+def test_refusals_are_logged_per_counter_warn_whatever_their_name_and_report_at_once(drv,
+                                                                                     capfd):
+    """node_tools.ShellNode.reject: rclpy throttled the log line per call site, so one topic
+    refusing steadily hid every other's reason; only ``.rejected`` counters made /diagnostics
+    WARN; a node whose every input is refused published no report (its last one said OK)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    sent = []
+    publish = drv.publish_diagnostics
+    drv.publish_diagnostics = lambda stamp_ns=None: sent.append(drv.diagnostics_level()) or \
+        publish(stamp_ns)
+    capfd.readouterr()
+    assert drv.diagnostics_level()[0] == DiagnosticStatus.OK
+    drv.reject("device_motor_cmd.late", "reason B")  # a counter not named .rejected
+    assert drv.diagnostics_level() == (DiagnosticStatus.WARN, "reason B")
+    assert sent == [(DiagnosticStatus.WARN, "reason B")]  # reported with the first refusal
+    for _ in range(3):
+        drv.reject("imu.rejected", "reason A")
+    err = capfd.readouterr().err
+    assert err.count("rejected: reason A") == 1 and err.count("rejected: reason B") == 1, err
+    assert len(sent) == 1  # at most one report per diagnostics period
+
+
 def test_use_sim_time_cannot_be_switched_on_a_running_node(drv):
     # every ShellNode picks /clock or wall timers at start-up; rclpy would switch the clock
     from rclpy.parameter import Parameter

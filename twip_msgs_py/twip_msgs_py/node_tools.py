@@ -293,6 +293,8 @@ class ShellNode(Node):
         self.period_ns = cv.period_to_ns(self.dt)
         self.counts: dict[str, int] = {}
         self.last_error: str = ""
+        self._reject_keys: set = set()  # counters reject() counted (each makes /diagnostics WARN)
+        self._reject_logged: dict = {}  # counter -> monotonic time of its last log line
         self.missed_deadlines = 0
         self._diag_pub = self.create_publisher(
             contract.topic("diagnostics").msg_class(), contract.topic("diagnostics").name,
@@ -506,11 +508,22 @@ class ShellNode(Node):
 
     def reject(self, counter: str, reason: str) -> None:
         """An input refused (by the contract's check or a node's own): counted in ``counter``
-        (a ``.rejected`` counter makes /diagnostics WARN), kept as ``last_error`` and logged,
-        throttled to one line a second, so a refusal is never silent."""
+        (any counter counted here makes /diagnostics WARN), kept as ``last_error`` and logged,
+        throttled to one line a second per counter (rclpy's throttle is per call site: one
+        topic refusing steadily hid every other topic's reason), so a refusal is never silent.
+        A /diagnostics report is due by the clock too: a node whose every input is refused
+        publishes nothing, and its last report said OK."""
         self.count(counter)
+        self._reject_keys.add(counter)
         self.last_error = reason
-        self.get_logger().warning(f"rejected: {reason}", throttle_duration_sec=1.0)
+        now = time.monotonic()
+        if now - self._reject_logged.get(counter, -math.inf) >= 1.0:
+            self._reject_logged[counter] = now
+            self.get_logger().warning(f"rejected: {reason}")
+        # on the wall clock, apart from the stamp schedule (which the outputs drive)
+        if now - self._reject_logged.get("", -math.inf) >= self.p["diagnostics_period"]:
+            self._reject_logged[""] = now
+            self.publish_diagnostics()
 
     # ---------------------------------------------------------------- diagnostics
     def diagnostics_values(self) -> dict:
@@ -521,7 +534,8 @@ class ShellNode(Node):
         """(level, message) of /diagnostics: ERROR after sim time jumped back or a handler
         error, WARN after missed deadlines or rejected messages, else OK. Override to add a
         node's own rules (call this for the shared ones)."""
-        rejected = sum(v for k, v in self.counts.items() if k.endswith(".rejected"))
+        rejected = sum(v for k, v in self.counts.items()
+                       if k.endswith(".rejected") or k in self._reject_keys)
         if self.counts.get("clock.jumped_back"):
             return DiagnosticStatus.ERROR, "sim time jumped back: restart the graph"
         if any(v for k, v in self.counts.items() if k.endswith(".handler_errors")):
