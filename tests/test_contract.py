@@ -184,3 +184,53 @@ def test_cascade_state_carries_w_and_reads_the_older_layout():
     bad.name = ["psi_ref", "v_ref", "p_ref", "p", "w", "v"]
     with pytest.raises(ContractError, match="joint names"):
         cv.cascade_state_from_msg(bad)
+
+
+def test_fields_a_conversion_does_not_return_are_still_checked():
+    """A reviewer's harness: NaN in a covariance, in position.z, in twist.linear.y; 1e300 m of
+    odometry; an upside-down (180 deg roll) odometry read as upright; a goal pitched 90 deg
+    read as yaw 0; nanosec 3999999999; orientation_covariance[0] = -1 (no orientation)."""
+    nan, inf = float("nan"), float("inf")
+    q = cv.pitch_yaw_to_quat(0.1, 0.2)
+
+    def imu(**edit):
+        m = cv.imu_to_msg(1000, q, (0.0, 0.1, 0.0))
+        for k, v in edit.items():
+            getattr(m, k)[0] = v
+        return m
+    cv.imu_from_msg(imu())
+    for bad, words in ((imu(orientation_covariance=nan), "orientation_covariance[0]=nan"),
+                       (imu(linear_acceleration_covariance=inf), "not finite"),
+                       (imu(orientation_covariance=-1.0), "no orientation estimate")):
+        with pytest.raises(ContractError, match=words.replace("[", r"\[").replace("]", r"\]")):
+            cv.imu_from_msg(bad)
+    m = imu()
+    m.header.stamp.nanosec = 3_999_999_999
+    with pytest.raises(ContractError, match="nanosec=3999999999"):
+        cv.imu_from_msg(m)
+
+    def odom():
+        return cv.odom_to_msg("odom", cv.OdomSample(1000, 1.0, 2.0, 0.3, 0.4, 0.1, 0.05, 0.0))
+    cv.odom_from_msg(odom(), "odom")
+    for edit, words in ((lambda m: setattr(m.pose.pose.position, "z", nan), "not finite"),
+                        (lambda m: setattr(m.twist.twist.linear, "y", inf), "not finite"),
+                        (lambda m: m.pose.covariance.__setitem__(0, nan), "pose.covariance"),
+                        (lambda m: setattr(m.pose.pose.position, "x", 1e300), "position.x"),
+                        (lambda m: setattr(m.twist.twist.linear, "x", 1e300), "linear.x"),
+                        (lambda m: [setattr(m.pose.pose.orientation, c, v) for c, v in
+                                    zip("xyzw", (1.0, 0.0, 0.0, 0.0))], "rolled 180")):
+        m = odom()
+        edit(m)
+        with pytest.raises(ContractError, match=words):
+            cv.odom_from_msg(m, "odom")
+    g = cv.goal_to_msg(1000, 1.0, 2.0, 0.5)
+    cv.goal_from_msg(g)
+    qp = cv.pitch_yaw_to_quat(math.pi / 2 - 1e-3, 0.7)
+    (g.pose.orientation.x, g.pose.orientation.y, g.pose.orientation.z,
+     g.pose.orientation.w) = qp
+    with pytest.raises(ContractError, match="pitched 89.9 deg"):
+        cv.goal_from_msg(g)
+    t = cv.intent_to_msg(cv.IntentSample(1000, 0.0, 0.0, 0.2, 0.1))
+    t.twist.angular.y = inf
+    with pytest.raises(ContractError, match="angular.y"):
+        cv.intent_from_msg(t)

@@ -83,6 +83,9 @@ def _check_header(key: str, msg, expect_frame: Optional[str] = None, now_ns=None
     frame = t.frame_id if expect_frame is None else expect_frame
     if frame and msg.header.frame_id != frame:
         raise ContractError(f"{t.name}: frame_id {msg.header.frame_id!r}, expected {frame!r}")
+    if not 0 <= int(msg.header.stamp.nanosec) < NS:  # not normalised: an ambiguous instant
+        raise ContractError(f"{t.name}: header.stamp.nanosec={msg.header.stamp.nanosec} is not "
+                            f"in 0..{NS - 1}")
     ns = stamp_to_ns(msg.header.stamp)
     check_stamp(key, ns, now_ns, max_age, max_future)
     return ns
@@ -130,15 +133,37 @@ class ImuSample:
 
 
 QUAT_NORM_TOL = 0.01  # a quantized unit quaternion (BNO055: 2^-14 LSB) is this close to norm 1
+MAX_ROLL_DEG = 45.0  # a two-wheeled robot rolled this far is on its side: no pitch/yaw reading
+GOAL_TILT_DEG = 5.0  # a goal is a planar pose: its pitch and roll within this
+ODOM_POSITION_LIMIT_M = 1e6  # sanity bound of odometry's x, y (m)
+ODOM_SPEED_LIMIT = 20.0  # m/s: four times the speed the unwrap of the encoders allows
 GYRO_LIMIT = 2000.0 * math.pi / 180.0  # BNO055 full-scale range, 2000 deg/s, as rad/s
 ACCEL_LIMIT = 16.0 * 9.80665  # BNO055 full-scale range, 16 g, as m/s^2
 
 
-def _check_quat(key, q):
+def _check_quat(key, q, max_roll_deg: float = MAX_ROLL_DEG, max_pitch_deg: float = 90.0):
+    """A unit quaternion within the contract's attitude: pitch and yaw are read from it and the
+    roll is discarded (frames.quat_to_pitch_yaw), so a roll past ``max_roll_deg`` is refused
+    (upside down, a 180 deg roll, read as upright), and a pitch past ``max_pitch_deg``."""
     n = math.sqrt(sum(c * c for c in q))
     if abs(n - 1.0) > QUAT_NORM_TOL:
         raise ContractError(f"{topic(key).name}: orientation {q!r} has norm {n:.6f}, "
                             f"expected 1 +- {QUAT_NORM_TOL}")
+    x, y, z, w = q
+    roll = math.degrees(math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)))
+    if abs(roll) > max_roll_deg:
+        raise ContractError(f"{topic(key).name}: orientation rolled {roll:.1f} deg, beyond "
+                            f"{max_roll_deg:g} deg (the attitude is pitch and yaw)")
+    pitch = math.degrees(math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x)))))
+    if abs(pitch) > max_pitch_deg:
+        raise ContractError(f"{topic(key).name}: orientation pitched {pitch:.1f} deg, beyond "
+                            f"{max_pitch_deg:g} deg")
+
+
+def _finite_all(key: str, field: str, values) -> None:
+    """Every value of a field the conversion does not return is still finite."""
+    for i, v in enumerate(values):
+        _finite(key, f"{field}[{i}]", v)
 
 
 def imu_to_msg(stamp_ns: int, orientation, angular_velocity, linear_acceleration=(0.0, 0.0, 0.0),
@@ -162,6 +187,12 @@ def imu_from_msg(msg: Imu, key: str = "imu", expect_frame: Optional[str] = None,
     o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
     q = _vec(key, "orientation", (o.x, o.y, o.z, o.w), 4)
     _check_quat(key, q)
+    for cov in ("orientation_covariance", "angular_velocity_covariance",
+                "linear_acceleration_covariance"):
+        _finite_all(key, cov, getattr(msg, cov))
+    if msg.orientation_covariance[0] == -1.0:  # sensor_msgs/Imu: "no orientation estimate"
+        raise ContractError(f"{topic(key).name}: orientation_covariance[0] = -1: the message "
+                            "says it has no orientation estimate")
     return ImuSample(ns, q, _vec(key, "angular_velocity", (w.x, w.y, w.z), 3, GYRO_LIMIT),
                      _vec(key, "linear_acceleration", (a.x, a.y, a.z), 3, ACCEL_LIMIT))
 
@@ -303,7 +334,8 @@ def goal_from_msg(msg: PoseStamped, key: str = "goal", **kw) -> tuple:
     ns = _check_header(key, msg, kw.pop("expect_frame", None), **kw)
     p, o = msg.pose.position, msg.pose.orientation
     q = _vec(key, "orientation", (o.x, o.y, o.z, o.w), 4)
-    _check_quat(key, q)
+    _check_quat(key, q, GOAL_TILT_DEG, GOAL_TILT_DEG)  # pitched 90 deg, a goal read yaw 0
+    _finite(key, "position.z", p.z)
     return (ns, _bounded(key, "position.x", p.x, GOAL_LIMIT_M),
             _bounded(key, "position.y", p.y, GOAL_LIMIT_M), quat_to_pitch_yaw(q)[1])
 
@@ -344,10 +376,15 @@ def odom_from_msg(msg: Odometry, key: str, **kw) -> OdomSample:
     q = _vec(key, "orientation", (o.x, o.y, o.z, o.w), 4)
     _check_quat(key, q)
     pitch, yaw = quat_to_pitch_yaw(q)
-    return OdomSample(ns, _finite(key, "position.x", p.x), _finite(key, "position.y", p.y), yaw,
-                      _finite(key, "twist.linear.x", tw.linear.x),
-                      _finite(key, "twist.angular.z", tw.angular.z), pitch,
-                      _finite(key, "twist.angular.y", tw.angular.y))
+    _finite_all(key, "position.z / twist.linear.y, z / twist.angular.x",
+                (p.z, tw.linear.y, tw.linear.z, tw.angular.x))
+    _finite_all(key, "pose.covariance", msg.pose.covariance)
+    _finite_all(key, "twist.covariance", msg.twist.covariance)
+    return OdomSample(ns, _bounded(key, "position.x", p.x, ODOM_POSITION_LIMIT_M),
+                      _bounded(key, "position.y", p.y, ODOM_POSITION_LIMIT_M), yaw,
+                      _bounded(key, "twist.linear.x", tw.linear.x, ODOM_SPEED_LIMIT),
+                      _bounded(key, "twist.angular.z", tw.angular.z, GYRO_LIMIT), pitch,
+                      _bounded(key, "twist.angular.y", tw.angular.y, GYRO_LIMIT))
 
 
 # --------------------------------------------------------------------------- intent
@@ -384,6 +421,7 @@ def intent_to_msg(s: IntentSample, key: str = "intent") -> TwistStamped:
 def intent_from_msg(msg: TwistStamped, key: str = "intent", **kw) -> IntentSample:
     ns = _check_header(key, msg, kw.pop("expect_frame", None), **kw)
     t = msg.twist
+    _finite_all(key, "twist.linear.z / twist.angular.y", (t.linear.z, t.angular.y))
     return IntentSample(ns, _bounded(key, "e_p (twist.linear.y)", t.linear.y, INTENT_LIMIT),
                         _bounded(key, "phi_cmd (twist.angular.x)", t.angular.x, INTENT_LIMIT),
                         _bounded(key, "v_ff (twist.linear.x)", t.linear.x, INTENT_LIMIT),
