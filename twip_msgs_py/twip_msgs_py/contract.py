@@ -127,7 +127,9 @@ _TOPICS = [
           CONTROL_RATE_HZ, "cascade", "References inside the cascade (Fig. 11) and w = v + "
           "lambda dpsi, the momentum speed the velocity loop regulates (before its low-pass); "
           "for analysis and the run record, never an input of a controller."),
-    Topic("odom", "/odom", "nav_msgs/msg/Odometry", SENSOR, FRAME_ODOM,
+    # reliable, as nav2 and most consumers subscribe to odometry (SystemDefaultsQoS): a
+    # best-effort /odom gave their default subscriptions nothing (incompatible QoS)
+    Topic("odom", "/odom", "nav_msgs/msg/Odometry", COMMAND, FRAME_ODOM,
           "pose m / rad, twist m/s, rad/s; child_frame_id base_link", CONTROL_RATE_HZ, "cascade",
           "Dead-reckoned odometry from encoders and IMU yaw."),
     # --- safety (twip_control.safety, docs/safety.md) ----------------------------------------
