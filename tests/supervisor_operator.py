@@ -14,9 +14,10 @@ import sys
 import time
 
 from twip_bringup import launcher as L
+from twip_msgs_py import contract
 
 T_NS = 25_000_000
-SRV = "/safety_supervisor/"
+SRV = f"/{contract.SUPERVISOR_NODE}/"
 
 
 class Operator:

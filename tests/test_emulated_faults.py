@@ -82,7 +82,7 @@ def _injector(stop: threading.Event, done: list, states: list):
                                                    "ready", {"ready": "1"}))
         clients = {n: node.create_client(Trigger, f"/device_emulator/fault/{n}")
                    for n in ("mcu_garbage", "imu_garbage", "mcu_corrupt")}
-        arm = node.create_client(Trigger, "/safety_supervisor/arm")
+        arm = node.create_client(Trigger, contract.supervisor_service("arm"))
         while not stop.is_set() and now[0] < round((ARM_AT_S - DT) * 1e9):
             ex.spin_once(timeout_sec=0.01)
         r = _call(ex, stop, arm, Trigger.Request())

@@ -18,14 +18,15 @@ import time
 from typing import Optional
 
 from twip_bringup import cli_types
+from twip_msgs_py import contract
 
-#: action -> the supervisor's service (the node's private ~/name)
+#: action -> the supervisor's request (twip_msgs_py.contract.SUPERVISOR_SERVICES)
 SERVICES = {"arm": "arm", "disarm": "disarm", "reset": "reset", "estop": "estop",
             "release-estop": "release_estop"}
 ACTIONS = ("state", *SERVICES)
 #: action -> its name in a decision's ``requests`` (the e-stop latch is not a queued request)
 REQUESTS = {"arm": "arm", "disarm": "disarm", "reset": "reset"}
-SUPERVISOR = "safety_supervisor"
+SUPERVISOR = contract.SUPERVISOR_NODE
 #: the supervisor's answer names the last sample it decided (nodes/supervisor.py _request)
 _AFTER = re.compile(r"after sample (-?\d+)")
 
@@ -123,7 +124,6 @@ def run(args) -> int:
     from std_srvs.srv import Trigger
 
     from twip_control.nodes.supervisor import state_from_msg
-    from twip_msgs_py import contract
     from twip_msgs_py import convert as cv
     from twip_msgs_py.qos import qos_profile
 
@@ -183,10 +183,11 @@ def run(args) -> int:
         # the decisions flowing first: the outcome must not be lost to a subscription that
         # matches after the request was decided
         spin_until(lambda: decisions, "decision on /safety/state")
-        cli = node.create_client(Trigger, f"/{SUPERVISOR}/{SERVICES[args.action]}")
-        spin_until(cli.service_is_ready, f"service /{SUPERVISOR}/{SERVICES[args.action]}")
+        srv = contract.supervisor_service(SERVICES[args.action])
+        cli = node.create_client(Trigger, srv)
+        spin_until(cli.service_is_ready, f"service {srv}")
         fut = cli.call_async(Trigger.Request())
-        spin_until(fut.done, f"answer from /{SUPERVISOR}/{SERVICES[args.action]}")
+        spin_until(fut.done, f"answer from {srv}")
         answer = fut.result()
         if not answer.success:
             print(f"twip safety: {args.action}: {answer.message}", file=sys.stderr)

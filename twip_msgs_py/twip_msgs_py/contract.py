@@ -159,6 +159,24 @@ TOPICS: dict[str, Topic] = {t.key: t for t in _TOPICS}
 assert len(TOPICS) == len(_TOPICS), "duplicate topic key"
 
 
+# --- services (std_srvs/srv/Trigger): the safety supervisor's requests ------------------------
+SUPERVISOR_NODE = "safety_supervisor"
+#: request -> the supervisor's service name (its private ~/name): arm, disarm, reset, and the
+#: e-stop latch set / cleared by a service (docs/safety.md)
+SUPERVISOR_SERVICES = {"arm": "arm", "disarm": "disarm", "reset": "reset", "estop": "estop",
+                       "release_estop": "release_estop"}
+SERVICE_TYPE = "std_srvs/srv/Trigger"
+
+
+def supervisor_service(request: str) -> str:
+    """The full name of the supervisor's service for ``request`` (/safety_supervisor/arm)."""
+    try:
+        return f"/{SUPERVISOR_NODE}/{SUPERVISOR_SERVICES[request]}"
+    except KeyError:
+        raise KeyError(f"no supervisor service {request!r}; known: "
+                       f"{sorted(SUPERVISOR_SERVICES)}") from None
+
+
 def topic(key: str) -> Topic:
     """The contract entry for ``key``; a KeyError names the unknown key and the known ones."""
     try:

@@ -29,6 +29,7 @@ import time
 from twip_control.cores.mixer import Mixer as MixerCore
 from twip_control.nodes._common import control_section, join_values
 from twip_control.safety.watchdog import CommandWatchdog
+from twip_msgs_py import contract
 from twip_msgs_py import convert as cv
 from twip_msgs_py.join import StampJoin
 from twip_msgs_py.node_tools import (ConfigError, ParamSpec, ShellNode, Stage, build_core,
@@ -65,7 +66,7 @@ def closes_window(decision: dict, armed_seen: bool) -> bool:
             or (refused.startswith("arm refused") and "no fresh" not in refused))
 
 
-SUPERVISOR = "safety_supervisor"
+SUPERVISOR = contract.SUPERVISOR_NODE
 
 
 def mixer_safety_config() -> dict:
@@ -142,7 +143,7 @@ class Mixer(ShellNode):
             if self.auto_arm:
                 from std_srvs.srv import Trigger
                 self._trigger = Trigger
-                self._arm_cli = self.create_client(Trigger, f"/{SUPERVISOR}/arm")
+                self._arm_cli = self.create_client(Trigger, contract.supervisor_service("arm"))
                 self._arm_state = "waiting"
         from rclpy.clock import Clock, ClockType
         self.guarded_timer(0.01, self._on_wall_tick, Clock(clock_type=ClockType.STEADY_TIME))

@@ -38,7 +38,7 @@ from twip_msgs_py.node_tools import (ConfigError, ParamSpec, ShellNode, build_co
 
 # after a stall of its own, late decisions wait this many control periods of wall time
 RESUME_HOLD_PERIODS = 2
-NAME = "safety_supervisor"
+NAME = contract.SUPERVISOR_NODE
 NS = 1e-9
 SENSORS = ("imu", "joint_states", "handrail_left", "handrail_right")
 
@@ -188,11 +188,12 @@ class SafetySupervisorNode(ShellNode):
         self.subscribe("odom", lambda m: fut("odom", cv.odom_from_msg(m, "odom")),
                        lambda o: self._newest("odom", o.stamp_ns, o.v), required=False,
                        check_age=False)
-        self._srvs = [self.create_service(Trigger, f"~/{n}", cb) for n, cb in (
-            ("arm", lambda q, r: self._request("arm", r)),
-            ("disarm", lambda q, r: self._request("disarm", r)),
-            ("reset", lambda q, r: self._request("reset", r)),
-            ("estop", self._srv_estop), ("release_estop", self._srv_release))]
+        self._srvs = [self.create_service(Trigger, f"~/{contract.SUPERVISOR_SERVICES[n]}", cb)
+                      for n, cb in (("arm", lambda q, r: self._request("arm", r)),
+                                    ("disarm", lambda q, r: self._request("disarm", r)),
+                                    ("reset", lambda q, r: self._request("reset", r)),
+                                    ("estop", self._srv_estop),
+                                    ("release_estop", self._srv_release))]
         # late samples are decided by the stamps of later inputs; when no input arrives at all
         # (for late_periods control periods of wall time), by the clock: /clock messages under
         # sim time (no ROS timer on a jumping clock), a timer on the system clock otherwise
