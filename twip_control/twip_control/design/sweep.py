@@ -164,6 +164,14 @@ def _gm_pm(L, w):
     g_up = np.where(g > 1, g, np.inf).min(axis=1)
     mag = np.abs(L)
     c = np.sign(mag[:, :-1] - 1) != np.sign(mag[:, 1:] - 1)
-    ph = np.angle(L[:, :-1])
-    pm = np.where(c, 180.0 - np.abs(np.degrees(ph)), np.inf).min(axis=1)
+    # the phase at the crossing, interpolated in log |L| between the grid points around it
+    # (the point left of it read the margins 0.1-0.2 deg high: 29.52 deg for 29.31 on a fine
+    # grid, python-control's loop_margins 29.3)
+    lm = np.log(np.maximum(mag, 1e-300))
+    frac = np.clip(lm[:, :-1] / np.where(lm[:, :-1] == lm[:, 1:], 1.0,
+                                         lm[:, :-1] - lm[:, 1:]), 0.0, 1.0)
+    ph0 = np.angle(L[:, :-1])
+    dph = np.angle(L[:, 1:] / np.where(L[:, :-1] == 0, 1.0, L[:, :-1]))  # unwrapped step
+    ph = ph0 + frac * dph
+    pm = np.where(c, 180.0 - np.abs(np.degrees(np.angle(np.exp(1j * ph)))), np.inf).min(axis=1)
     return g_up, pm
