@@ -114,7 +114,9 @@ handrail_intent:
         max_accel_mps2: 0.1        # speed-command slew limit (smooth profile for the slow outer loops)
         max_turn_rate_dps: 60.0    # "a swift turn" (Fig. 12d)
         arrive_radius_m: 0.2       # closer: forwards or backwards to the goal, whichever turns less
-        hold_radius_m: 0.005       # closer: turn on the spot to the goal heading (cores/goto.py)
-        heading_gate_deg: 10.0     # drive forward only when facing the goal within this
+        hold_radius_m: 0.005       # closer: heading held; after 1 s this close, turn on the
+                                   # spot to the goal heading (cores/goto.py)
+        heading_gate_deg: 10.0     # drive (forwards, or backwards near the goal) only when facing
+                                   # the heading target within this
         max_turn_accel_dps2: 180.0 # yaw-rate command slew, deg/s^2: heading_gain x
                                    # max_turn_rate_dps, so only steps are limited (a new goal)

@@ -123,8 +123,8 @@ def test_position_hold_nominal_tuning_meets_table2_position_errors():
 
 
 # one requirement per strict xfail, so each miss the docs state is shown on its own (measured
-# with `twip sim --paper-outer-loops --json`: settling 13.9 s, P MAE 32 mm; go-to 0.92 m and
-# 177 deg off; walk 0.73 m/s, stop 1.87 m)
+# with `twip sim --paper-outer-loops --json`: settling 13.9 s, P MAE 32 mm; go-to 1.40 m and
+# 179.8 deg off; walk 0.73 m/s, stop 1.87 m)
 @pytest.mark.xfail(strict=True, reason=XF_VELOCITY_LOOP)
 @pytest.mark.parametrize("key", ["settling", "p_mae"])
 def test_position_hold_paper_gains_settle_within_table2(key):

@@ -165,7 +165,7 @@ def _gm_pm(L, w):
     mag = np.abs(L)
     c = np.sign(mag[:, :-1] - 1) != np.sign(mag[:, 1:] - 1)
     # the phase at the crossing, interpolated in log |L| between the grid points around it
-    # (the point left of it read the margins 0.1-0.2 deg high: 29.52 deg for 29.31 on a fine
+    # (the point left of it read the margins 0.06-0.45 deg high: 29.52 deg for 29.31 on a fine
     # grid, python-control's loop_margins 29.3)
     lm = np.log(np.maximum(mag, 1e-300))
     frac = np.clip(lm[:, :-1] / np.where(lm[:, :-1] == lm[:, 1:], 1.0,
