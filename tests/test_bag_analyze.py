@@ -298,6 +298,9 @@ def test_a_robot_that_fell_is_not_reported_settled_on_the_floor(tmp_path):
                 "odom": cv.odom_to_msg("odom", cv.OdomSample(ns, 0.0, 0.0, 0.0, 0.0, 0.0,
                                                              psi, 0.0))}
     bag = _write_bag(tmp_path / "fell", None, 400, msgs)
+    out = _analyze(bag, "--source", "measured", "--plot", tmp_path / "plots")  # no traceback
+    assert "fell: max |psi| 80.0 deg; no Table 2 figures" in out.stdout, out.stdout
+    assert list((tmp_path / "plots").glob("*.png"))
     m = _strict_json(_analyze(bag, "--source", "measured", "--json").stdout)["metrics"]
     assert m["balanced"] is False and m["max_abs_psi_deg"] == pytest.approx(80.0)
     assert set(m["psi"].values()) == {None} and set(m["position"].values()) == {None}

@@ -285,7 +285,7 @@ def test_reindex_force_of_a_complete_bag_drops_nothing_and_says_so(complete_bag,
     full = _file_order(complete_bag)
     rep = reindex.reindex(work, force=True)
     assert rep.bytes_dropped == 0 and rep.skipped == [] and rep.kept == []
-    assert "nothing dropped" in rep.summary() and "dropped 0" not in rep.summary()
+    assert "no trailing bytes dropped" in rep.summary() and "dropped 0" not in rep.summary()
     assert _file_order(work) == full
 
 

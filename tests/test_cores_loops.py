@@ -349,7 +349,7 @@ def _unicycle(g, goal, pose=(0.0, 0.0, 0.0), steps=4000, dt=0.025):
 
 
 def test_goto_planner_turns_first_then_drives():
-    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.005, 0.025)
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.005, dt=0.025)
     c = g.step(0.0, 0.0, 0.0, 1.0, 1.0, math.pi / 4)
     assert c.v == 0.0 and c.yaw_rate > 0  # heading error 45 deg: turn left first
     for _ in range(100):
@@ -374,7 +374,7 @@ def test_goto_planner_turns_first_then_drives():
     assert g.phase == "approach"
     assert c.heading_error == pytest.approx(-math.pi / 4, abs=1e-12)  # the bearing again
     # a fresh planner more than 3 radii past the goal turns round to it
-    g2 = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.005, 0.025)
+    g2 = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 1e9, 0.005, dt=0.025)
     c = g2.step(1.5, 1.5, math.pi / 4, 1.0, 1.0, math.pi / 4)
     assert g2.phase == "approach" and abs(c.heading_error) == pytest.approx(math.pi, abs=1e-12)
     assert c.v == 0.0
@@ -391,7 +391,7 @@ def test_goto_planner_ends_on_the_goal_pose_whatever_the_approach(goal, start):
     # cores/goto.py: approach, near (forwards or backwards), align (turn on the spot to the
     # goal heading); a robot that follows the commands exactly ends on the goal pose
     from twip_control.cores._util import wrap_pi
-    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, 0.005, 0.025)
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, 0.005, dt=0.025)
     phases, (x, y, yaw) = _unicycle(g, goal, start)
     assert g.reached and phases[-1] == "align", phases[-1]
     assert math.hypot(x - goal[0], y - goal[1]) < 0.005
@@ -400,7 +400,7 @@ def test_goto_planner_ends_on_the_goal_pose_whatever_the_approach(goal, start):
 
 
 def test_goto_planner_turns_to_the_goal_heading_only_after_a_second_within_the_hold_radius():
-    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, 0.005, 0.025)
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, 0.005, dt=0.025)
     goal = (0.0, 0.0, math.pi / 2)
     g.step(0.003, 0.0, 0.0, *goal)  # 3 mm away: near, the heading held
     for _ in range(38):
@@ -412,6 +412,12 @@ def test_goto_planner_turns_to_the_goal_heading_only_after_a_second_within_the_h
     for k in range(60):  # swinging through the goal: never 1 s inside, so no turn yet
         g.step(0.02 * math.cos(k * 0.3), 0.0, 0.0, *goal)
     assert g.phase == "near"
+    # held 7 mm to the side (the heading latched at 4 mm): no command, and it never aligned
+    g.reset()
+    g.step(0.004, 0.0, 0.0, *goal)
+    for _ in range(41):
+        c = g.step(0.0, -0.007, 0.0, *goal)
+    assert g.phase == "align" and c.yaw_rate > 0.0
 
 
 def test_a_new_goal_continues_from_the_command_being_followed():
@@ -477,7 +483,7 @@ def test_goto_yaw_rate_command_is_slew_limited_and_continues_from_what_was_follo
     stop's ramp, IntentCore.follow) it continues from that one."""
     import types
     dt = 0.025
-    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, 0.005, dt)
+    g = GotoPlanner(0.5, 3.0, 0.2, 0.1, 60.0, 0.2, 10.0, 180.0, 0.005, dt=dt)
     rates = [g.step(0.0, 0.0, 0.0, 1.0, 1.0, math.pi / 4).yaw_rate for _ in range(20)]
     step = math.radians(180.0) * dt  # 4.5 deg/s per sample
     assert rates[0] == pytest.approx(step, abs=1e-12)

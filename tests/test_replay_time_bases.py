@@ -141,6 +141,9 @@ def test_messages_without_a_stamp_go_at_the_stamp_recorded_before_them(tmp_path)
     n, topics, secs = _plan(out.stderr)
     assert (n, topics) == (2 * N + 3, 3)
     assert secs == pytest.approx((N - 1) * T_NS / 1e9 / 10, abs=0.006)  # the timeline unchanged
+    # only the stampless topic selected: nothing to place it by (all went out at one instant)
+    out = _replay(tmp_path / "estop", "--topics", "hardware_estop")
+    assert out.returncode == 2 and "no stamped topic selected" in out.stderr, out.stderr
 
 
 class _M:

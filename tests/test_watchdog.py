@@ -211,7 +211,7 @@ def test_the_auto_arm_start_up_window_closes_for_good():
                                          reset_request=ev.get("reset", False),
                                          disarm_request=ev.get("disarm", False)))
             d = {"motors_enabled": o.motors_enabled, "state": o.state.value,
-                 "estop": ev.get("estop", False), "stamp_ns": k}
+                 "estop": ev.get("estop", False), "stamp_ns": k, "refused": o.refused}
             if closed is None and closes_window(d, armed_seen):
                 closed = k
             armed_seen = armed_seen or d["state"] == "armed"
@@ -225,10 +225,7 @@ def test_the_auto_arm_start_up_window_closes_for_good():
     assert s[2] == ("fallen", False) and s[3] == ("idle", False) and not s[4][1], s
     s = run([{"arm": True}, {"disarm": True}, {}])
     assert s[1] == ("idle", False) and not s[2][1], s
-    # an auto-arm refused for the robot's state (tilted past the engage angle at start): idle
-    # has no fall or stale-IMU rule, and the loops drove the robot from there all run
-    d = {"motors_enabled": False, "state": "idle", "estop": False, "stamp_ns": 0,
-         "refused": "arm refused: |pitch| 30.0 deg > engage_angle 5.0 deg"}
-    assert closes_window(d, False)
-    assert not closes_window({**d, "refused": "arm refused: no fresh IMU sample"}, False)
-    assert not closes_window({**d, "refused": ""}, False)
+    # the auto-arm refused (the robot lies past the fall angle at start): idle has no fall or
+    # stale-IMU rule, and the loops drove the robot from there all run
+    s = run([{"arm": True, "pitch": 0.6}, {"pitch": 0.6}, {"pitch": 0.3}])
+    assert s == [("idle", False)] * 3, s

@@ -525,7 +525,8 @@ def plot_paper(run: dict, res: dict, path: pathlib.Path) -> bool:
         return False
     if run["scenario"] not in getattr(plots, "PANELS", {}):
         return False
-    bp = res["metrics"].get("psi_target_deg", run["balance_point_deg"] or 0.0)
+    bp = res["metrics"].get("psi_target_deg")
+    bp = (run["balance_point_deg"] or 0.0) if bp is None else bp  # a fallen run: no target
     r = types.SimpleNamespace(scenario=run["scenario"], rec=figure_record(run),
                               balance_point_deg=bp, params=run["params"], seed=run["seed"])
     plots.plot(r, path)
@@ -541,7 +542,8 @@ def plot_run(run: dict, res: dict, path: pathlib.Path) -> None:
     t = run["t"]
     m = res["metrics"]
     ax[0].plot(t, np.degrees(run["psi"]), label="psi")
-    ax[0].axhline(m.get("psi_target_deg", 0.0), color="k", lw=0.6, ls="--", label="target")
+    if m.get("psi_target_deg") is not None:  # None: a run that fell, with no balance point
+        ax[0].axhline(m["psi_target_deg"], color="k", lw=0.6, ls="--", label="target")
     ts = m["psi"]["settling_time_s"]
     if ts is not None:
         ax[0].axvline(ts, color="gray", lw=0.6, ls=":", label=f"settled {ts:.2f} s")
@@ -676,6 +678,11 @@ def run(args) -> int:
                   f"{_fmt(q['mae_mm'], 'mm')}  RMSE {_fmt(q['rmse_mm'], 'mm')}"
                   + (f"\n       ({note})" if (note := position_note(res.get("scenario")))
                      else "")
+                  + ("" if res["metrics"].get("balanced", True) else
+                     f"\n  fell: max |psi| {res['metrics']['max_abs_psi_deg']:.1f} deg"
+                     + ("; no Table 2 figures (no balance point to judge them by)"
+                        if res["metrics"]["psi"]["settling_time_s"] is None
+                        and res["balance_point_deg"] is None else ""))
                   + _figures_line(res["metrics"])
                   + (f"\n  rejected: {res['rejected']}" if res["rejected"] else "")
                   + (f"\n  plot: {res['plot']}" if "plot" in res else "")

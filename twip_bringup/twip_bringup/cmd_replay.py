@@ -266,7 +266,12 @@ def _stamped(reader, names):
         # message logged before it (the first stamp, if it came first): the bag of every
         # e-stop fault run was refused ("Bool has no header stamp")
         stamps = [t for _, t in pairs if t is not None]
-        last = stamps[0] if stamps else 0
+        if not stamps:  # nothing to place them by: they would all go out at one instant
+            raise ValueError("--timing stamp: " + ", ".join(
+                f"{t} ({n})" for t, n in sorted(unstamped.items())) + ": message(s) of a type "
+                "without a stamp and no stamped topic selected to place them by; use --timing "
+                "receive, or select a stamped topic too")
+        last = stamps[0]
         for i, (bm, t) in enumerate(pairs):
             if t is None:
                 pairs[i] = (bm, last)

@@ -56,7 +56,7 @@ class ReindexReport:
         if self.was_complete:
             return f"{self.path}: complete, {self.messages} messages, nothing to do"
         text = (f"{self.path}: rewrote {self.messages} messages on {len(self.topics)} topics "
-                "with fresh indexes; nothing dropped") if self.data_end and \
+                "with fresh indexes; no trailing bytes dropped") if self.data_end and \
             not self.bytes_dropped else (
                 f"{self.path}: recovered {self.messages} messages on {len(self.topics)} "
                 f"topics; dropped {self.bytes_dropped} trailing bytes")
@@ -178,8 +178,11 @@ def _scan(data: bytes, path=""):
         op = data[pos]
         (length,) = struct.unpack_from("<Q", data, pos + 1)
         end = pos + 9 + length
-        if op == Opcode.DATA_END or op == Opcode.FOOTER:  # a complete data section
+        if (op == Opcode.DATA_END and length == 4 or op == Opcode.FOOTER and length == 20) \
+                and end <= len(data):  # a complete data section (a record of the right size)
             return out, None, skipped, True
+        if op == Opcode.DATA_END or op == Opcode.FOOTER:  # a corrupt one: the data ends here
+            break
         if end > len(data):
             break
         body = ReadDataStream(io.BytesIO(data[pos + 9:end]))

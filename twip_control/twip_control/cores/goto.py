@@ -18,7 +18,8 @@ Three phases, because a two-wheeled robot cannot move sideways:
   faces it with less turning, so passing the goal backs up instead of turning round. Within
   ``hold_radius_m`` the bearing no longer means anything: the heading is held (until the robot
   is twice that far again) and only the distance along it is regulated.
-- ``align`` (after the robot has stayed within ``hold_radius_m`` for 1 s: the robot lags its
+- ``align`` (after the robot has stayed within ``hold_radius_m``, or abeam of the goal with the
+  heading held, for 1 s: the robot lags its
   commands, and one that turned as it first came that close coasted on and ended 31 mm
   sideways): turn on the spot to the goal's heading, still regulating the distance along it.
 
@@ -56,7 +57,7 @@ class GotoCommand(NamedTuple):
 class GotoPlanner:
     def __init__(self, distance_gain, heading_gain, max_speed_mps, max_accel_mps2,
                  max_turn_rate_dps, arrive_radius_m, heading_gate_deg, max_turn_accel_dps2,
-                 hold_radius_m=0.005, dt=0.025):
+                 hold_radius_m, *, dt):
         self.kd, self.kh = float(distance_gain), float(heading_gain)
         self.v_max = float(max_speed_mps)
         self.dv = float(max_accel_mps2) * dt
@@ -104,7 +105,10 @@ class GotoPlanner:
         elif self.phase == "approach" and dist < self.r_arrive:
             self.phase = "near"
         if self.phase == "near":
-            self.inside = self.inside + 1 if dist < self.r_hold else 0
+            # within the radius, or held abeam of the goal (nothing more to gain along the held
+            # heading: a robot held 5-10 mm to the side got no command and never aligned)
+            abeam = self.held_yaw is not None and abs(along) < 0.5 * self.r_hold
+            self.inside = self.inside + 1 if dist < self.r_hold or abeam else 0
             if self.inside >= self.align_dwell:
                 self.phase = "align"
             if dist < self.r_hold and self.held_yaw is None:

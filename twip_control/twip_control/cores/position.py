@@ -11,7 +11,7 @@ added to the error (0 in walk-assist and go-to; kept for callers that command a 
 
 Walk mode: while v_ff != 0 the speed limit is ``walk_speed_limit_mps`` forwards (default 0.5 m/s,
 a documented deviation: the paper's 0.3 m/s limit would cap its own 0.4 m/s walking speed) and
-``walk_backward_limit_mps`` backwards (default 0.2 m/s, the handrail intent's limit for pulling:
+``walk_backward_limit_mps`` backwards (config/control.yaml: 0.2 m/s, the handrail intent's limit for pulling:
 the robot then comes towards the walker, and catching up with a hold point that trails it must not
 make it come faster than the walker may pull it), and the hold point may lead or trail the robot by at most ``max_walk_error_m`` (anti-windup of p_ref when
 the robot cannot follow). With v_ff == 0 (holding, or the user let go) the paper's limit applies.

@@ -53,17 +53,16 @@ def voltage_enabled(decision: dict, auto_arm: bool, closed_at) -> bool:
 def closes_window(decision: dict, armed_seen: bool) -> bool:
     """The start-up window of auto_arm ends for good at the first engagement (motors on), at
     an e-stop, at any state but idle/armed (a fall while armed: fallen), at idle after armed
-    (an e-stop or a disarm) and at a refused arm request: from then on only the supervisor's ``motors_enabled`` counts, and
+    (an e-stop or a disarm) and at a refused arm request (the mixer asks once): from then on only the supervisor's ``motors_enabled`` counts, and
     after a reset the robot must be armed by hand."""
     refused = str(decision.get("refused", "") or "")
     return (decision["motors_enabled"] or decision.get("estop", False)
             or decision["state"] not in PRE_ENGAGE
             or (decision["state"] == "idle" and armed_seen)
-            # the auto-arm request refused for the robot's state (tilted past the engage angle,
-            # a latched stop): idle has no fall or stale-IMU rule, so the loops must not drive
-            # the robot from there for the whole run (a refusal for an input not in yet is not
-            # the robot's state and leaves the window open)
-            or (refused.startswith("arm refused") and "no fresh" not in refused))
+            # the auto-arm request refused (lying past the fall angle, no fresh IMU or
+            # encoders, a latch): the mixer asks once, and idle has no fall or stale-IMU rule,
+            # so the loops must not drive the robot from there for the whole run
+            or refused.startswith("arm refused"))
 
 
 SUPERVISOR = contract.SUPERVISOR_NODE

@@ -157,7 +157,7 @@ class McuBridge(BridgeNode):
         if not self.watchdog.feed(now, (v_l, v_r), stamp_ns * NS):
             self.reject("motor_cmd.rejected",
                         f"motor command stamped {stamp_ns * NS:.6f} s refused by the watchdog "
-                        f"at {now:.6f} s (stale, out of order or non-finite)")
+                        f"at {now:.6f} s (stale, stamped ahead, out of order or non-finite)")
             return
         self._send(*self.watchdog.output(now), stamp_ns // self.period_ns, True)
 
