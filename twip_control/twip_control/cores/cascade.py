@@ -138,7 +138,9 @@ class CascadeCore:
         point that follows it in the ramp let the robot run away (0.6 m/s within 6 s).
         walker_release: False while the walker may still push in the ramp (hands on the grips),
         so a walk that ends then keeps the lean learnt against the push (cores/velocity.py)."""
-        batch = is_batch(walker_release) or is_batch(stop_ramp)
+        batch = not (type(walker_release) is bool and (stop_ramp is None or
+                                                         type(stop_ramp) is bool)) and \
+            (is_batch(walker_release) or is_batch(stop_ramp))
         if stop_ramp is None:
             stop_ramp = np.logical_not(walker_release) if batch else not walker_release
         od = self._od

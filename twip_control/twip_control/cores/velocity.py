@@ -129,6 +129,18 @@ class VelocityLoop:
             self.v_f = self.v_f + self.alpha * (v - self.v_f)
         e = v_ref - self.v_f
         raw = self.kp * e + self.integ
+        if type(raw) is float and (hold is False or type(hold) is bool):
+            # one plant: plain floats, the same arithmetic as below (the offline run's hot path)
+            lim = self.limit
+            out = -lim if raw < -lim else (lim if raw > lim else raw)
+            integ = self.integ + self.dt * (self.ki * e + (out - raw) / self.tt)
+            if hold:
+                out, integ = self.psi_ref, self.integ
+            elif raw == out:  # inside the limit, not held: the trim follows
+                self.trim = -lim if integ < -lim else (lim if integ > lim else integ)
+            self.integ = integ
+            self.psi_ref = out
+            return out
         out = sat(raw, self.limit)
         integ = self.integ + self.dt * (self.ki * e + (out - raw) / self.tt)
         free = raw == out  # inside the limit
