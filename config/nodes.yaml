@@ -17,6 +17,8 @@ imu_driver:
 encoder_driver:
   ros__parameters:
     backend: sim
+    rate_from_stamps: false  # true with mcu_bridge stamp_source: mcu_time (stamps = MCU sample
+                             # times: a frame lost on the link is counted in the wheel rate)
 force_driver:
   ros__parameters:
     backend: sim

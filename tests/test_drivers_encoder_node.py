@@ -73,6 +73,20 @@ def test_rates_span_refused_readings_and_stale_stamps_are_refused(drv):
     assert drv.out[-1].position[0] == pytest.approx(1015 * SCALE)
 
 
+def test_with_mcu_time_stamps_the_rate_spans_the_stamps_distance(drv):
+    # rate_from_stamps (mcu_bridge stamp_source mcu_time): three frames lost on the link made
+    # the next rate 4x; the stamps are the MCU's sample times, so their distance is the span
+    w = 15 * SCALE / drv.dt
+    drv.p["rate_from_stamps"] = True
+    _feed(drv, 0, (100, 200))
+    _feed(drv, 1, (115, 215))
+    _feed(drv, 5, (175, 275))  # samples 2-4 lost: 60 counts over 4 periods
+    assert drv.out[-1].velocity == pytest.approx((w, w))
+    drv.p["rate_from_stamps"] = False
+    _feed(drv, 7, (205, 305))  # the default (stamp_source clock): one period, 2x here
+    assert drv.out[-1].velocity == pytest.approx((2 * w, 2 * w))
+
+
 def test_a_message_the_contract_refuses_counts_among_the_spanned_readings(drv):
     # a NaN count is refused by the contract's check before the handler: the next rate was 2x
     from sensor_msgs.msg import JointState

@@ -7,7 +7,9 @@ refuses counts too). It does not come from the stamps:
 with mcu_bridge's ``stamp_source: clock`` a stamp is the period a frame arrived in, so a slow MCU
 crystal or transport jitter leaves a period without a frame while the counts moved one MCU
 period (a rate from the stamps' distance read 0.5x). A reading lost on the way (DDS) is not
-seen: the next rate is 2x for that sample. A stamp not newer than the last accepted one is
+seen: the next rate is 2x for that sample. With mcu_bridge's ``stamp_source: mcu_time`` the
+stamps are the MCU's own sample times, and ``rate_from_stamps: true`` takes the stamps' distance
+instead: a frame lost on the serial link (N of them: N+1 times the rate) is then counted. A stamp not newer than the last accepted one is
 refused (counted, nothing else changes); after a stamp gap beyond the core's
 ``max_gap_periods`` the reading only re-anchors the unwrap and is not published (the wheel may
 have turned half a turn: no trustworthy rate), the next one is.
@@ -23,12 +25,16 @@ from twip_drivers.backends.sim import SimBackend
 from twip_drivers.cores.encoder import EncoderConverter
 from twip_drivers.nodes.imu_driver import BACKEND
 from twip_msgs_py import convert as cv
-from twip_msgs_py.node_tools import ShellNode, build_core, declare_tree, run_node
+from twip_msgs_py.node_tools import ParamSpec, ShellNode, build_core, declare_tree, run_node
 
 
 class EncoderDriver(ShellNode):
     def __init__(self):
-        super().__init__("encoder_driver", [BACKEND])
+        super().__init__("encoder_driver", [BACKEND, ParamSpec(
+            "rate_from_stamps", False, "the wheel rate spans the stamps' distance (true: for "
+            "mcu_bridge's stamp_source mcu_time, whose stamps are the MCU's own sample times, so "
+            "a frame lost on the link is counted; false: one period plus the readings refused, "
+            "right for stamp_source clock, whose stamps can skip a period)")])
         cfg = load_control_config()["encoder_driver"]["devices"]
         dev = declare_tree(self, {"encoder": cfg["encoder"]}, "devices.", "device")
         self.core = build_core(self.get_name(), EncoderConverter.from_params, dev["encoder"],
@@ -59,7 +65,10 @@ class EncoderDriver(ShellNode):
                         f"last accepted {last * 1e-9:.6f} s: refused")
             return
         gap = 1.0 if last is None else (s.stamp_ns - last) / self.period_ns
-        periods = gap if gap > self.core.max_gap_periods else 1 + self.refused_since
+        if gap > self.core.max_gap_periods or self.p["rate_from_stamps"]:
+            periods = gap
+        else:
+            periods = 1 + self.refused_since
         try:
             w = self.core.step(*s.position, periods)
         except ValueError as e:  # counts outside the encoder's range: the core is unchanged
