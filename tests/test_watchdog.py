@@ -204,7 +204,8 @@ def test_the_auto_arm_start_up_window_closes_for_good():
         sup = SafetySupervisor(SupervisorParams(control_period=T))
         closed, armed_seen, out = None, False, []
         for k, ev in enumerate(events):
-            o = sup.step(SupervisorInput(t=k * T, pitch=ev.get("pitch", 0.3), imu_age=0.0,
+            o = sup.step(SupervisorInput(t=k * T, pitch=ev.get("pitch", 0.3),
+                                         imu_age=ev.get("imu_age", 0.0),
                                          encoder_age=0.0, force_age=0.0, hands_on=False,
                                          estop=ev.get("estop", False),
                                          arm_request=ev.get("arm", False),
@@ -229,3 +230,13 @@ def test_the_auto_arm_start_up_window_closes_for_good():
     # stale-IMU rule, and the loops drove the robot from there all run
     s = run([{"arm": True, "pitch": 0.6}, {"pitch": 0.6}, {"pitch": 0.3}])
     assert s == [("idle", False)] * 3, s
+    # refused for an input not in yet (no fresh IMU sample at the first sample of a realtime
+    # run on a loaded machine): transient, the mixer asks again and the window stays open
+    # (closed, the robot never got voltage: a CI soak stood still)
+    from twip_control.nodes.mixer import arm_refusal
+    s = run([{"arm": True, "imu_age": 1.0}, {}, {"arm": True}, {}])
+    assert s[0] == ("idle", True) and s[2] == ("armed", True), s
+    sup = SafetySupervisor(SupervisorParams(control_period=T))
+    o = sup.step(SupervisorInput(t=0.0, pitch=0.0, imu_age=1.0, encoder_age=0.0, force_age=0.0,
+                                 hands_on=False, estop=False, arm_request=True))
+    assert arm_refusal({"refused": o.refused}) == "transient", o.refused

@@ -50,19 +50,28 @@ def voltage_enabled(decision: dict, auto_arm: bool, closed_at) -> bool:
             and (closed_at is None or decision["stamp_ns"] < closed_at))
 
 
+def arm_refusal(decision: dict) -> str:
+    """``transient`` when the decision refused an arm request for an input not in yet (no fresh
+    IMU or encoder sample: the mixer asks again), ``final`` for any other arm refusal (lying
+    past the fall angle, a latch), else ""."""
+    refused = str(decision.get("refused", "") or "")
+    if not refused.startswith("arm refused"):
+        return ""
+    return "transient" if "no fresh" in refused else "final"
+
+
 def closes_window(decision: dict, armed_seen: bool) -> bool:
     """The start-up window of auto_arm ends for good at the first engagement (motors on), at
     an e-stop, at any state but idle/armed (a fall while armed: fallen), at idle after armed
-    (an e-stop or a disarm) and at a refused arm request (the mixer asks once): from then on only the supervisor's ``motors_enabled`` counts, and
-    after a reset the robot must be armed by hand."""
-    refused = str(decision.get("refused", "") or "")
+    (an e-stop or a disarm) and at an arm request refused for the robot's state (``final``):
+    from then on only the supervisor's ``motors_enabled`` counts, and after a reset the robot
+    must be armed by hand. Idle has no fall or stale-IMU rule, so the loops must not drive the
+    robot from there for the whole run; a refusal for an input not in yet is asked again
+    (Mixer.MAX_ARM_RETRIES, then the window closes too)."""
     return (decision["motors_enabled"] or decision.get("estop", False)
             or decision["state"] not in PRE_ENGAGE
             or (decision["state"] == "idle" and armed_seen)
-            # the auto-arm request refused (lying past the fall angle, no fresh IMU or
-            # encoders, a latch): the mixer asks once, and idle has no fall or stale-IMU rule,
-            # so the loops must not drive the robot from there for the whole run
-            or refused.startswith("arm refused"))
+            or arm_refusal(decision) == "final")
 
 
 SUPERVISOR = contract.SUPERVISOR_NODE
@@ -179,12 +188,22 @@ class Mixer(ShellNode):
     def _enabled(self, d: dict) -> bool:
         return voltage_enabled(d, self.auto_arm, self.window_closed_at)
 
+    MAX_ARM_RETRIES = 20  # arm requests refused for an input not in yet, then the window closes
+
     def _on_safety(self, d: dict):
         stamp = d["stamp_ns"]
         if d["motors_enabled"] and self.engaged_at is None:
             self.engaged_at = stamp
         if self.window_closed_at is None and closes_window(d, self._armed_seen):
             self.window_closed_at = stamp
+        if self.auto_arm and self.window_closed_at is None and arm_refusal(d) == "transient":
+            self.count("auto_arm.refused")
+            if self.counts["auto_arm.refused"] > self.MAX_ARM_RETRIES:
+                self.window_closed_at = stamp  # a sensor dead from the start: 0 V in idle
+                self.get_logger().warning(f"auto_arm: refused {self.MAX_ARM_RETRIES + 1} "
+                                          f"times ({d['refused']}): not armed, 0 V")
+            elif self._arm_state == "answered":
+                self._arm_state = "waiting"  # ask again (the wall tick sends it)
         self._armed_seen = self._armed_seen or d["state"] == "armed"
         self.last_decision = d
         clock = self._clock_sample()
