@@ -230,9 +230,8 @@ def test_the_auto_arm_start_up_window_closes_for_good():
     # stale-IMU rule, and the loops drove the robot from there all run
     s = run([{"arm": True, "pitch": 0.6}, {"pitch": 0.6}, {"pitch": 0.3}])
     assert s == [("idle", False)] * 3, s
-    # refused for an input not in yet (no fresh IMU sample at the first sample of a realtime
-    # run on a loaded machine): transient, the mixer asks again and the window stays open
-    # (closed, the robot never got voltage: a CI soak stood still)
+    # refused for an input not in yet (no fresh IMU sample): transient, the mixer asks again
+    # and the window stays open (closed at once, such a run would never be armed)
     from twip_control.nodes.mixer import arm_refusal
     s = run([{"arm": True, "imu_age": 1.0}, {}, {"arm": True}, {}])
     assert s[0] == ("idle", True) and s[2] == ("armed", True), s
