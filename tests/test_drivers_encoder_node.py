@@ -5,6 +5,7 @@ import math
 
 import pytest
 
+from inprocess_node import node_capturing
 from twip_msgs_py import contract
 from twip_msgs_py import convert as cv
 
@@ -13,25 +14,10 @@ SCALE = 2 * math.pi / 4096  # config/control.yaml counts_per_rev
 
 @pytest.fixture
 def drv():
-    import rclpy
-
     from twip_drivers.nodes.encoder_driver import EncoderDriver
-    rclpy.init(args=[])
-    node = None
-    try:
-        node = EncoderDriver()
-        node.out = []
-
-        class Pub:
-            def publish(self, m):
-                node.out.append(cv.joints_from_msg(m, "joint_states",
-                                                   require=("position", "velocity")))
-        node.pub = Pub()
+    with node_capturing(EncoderDriver, lambda m: cv.joints_from_msg(
+            m, "joint_states", require=("position", "velocity"))) as node:
         yield node
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.shutdown()
 
 
 def _feed(node, k, counts):

@@ -6,29 +6,15 @@ import math
 
 import pytest
 
+from inprocess_node import node_capturing
 from twip_msgs_py import convert as cv
 
 
 @pytest.fixture
 def node():
-    import rclpy
-
     from twip_control.nodes.handrail_intent import HandrailIntent
-    rclpy.init(args=[])
-    n = None
-    try:
-        n = HandrailIntent()
-        n.out = []
-
-        class Pub:
-            def publish(self, m):
-                n.out.append(cv.intent_from_msg(m))
-        n.pub = Pub()
+    with node_capturing(HandrailIntent, cv.intent_from_msg) as n:
         yield n
-    finally:
-        if n is not None:
-            n.destroy_node()
-        rclpy.shutdown()
 
 
 def _sample(node, k, motors_v):

@@ -265,22 +265,20 @@ def _stamped(reader, names):
         # a type without a stamp (the e-stop levels, std_msgs/Bool) goes at the stamp of the
         # message logged before it (the first stamp, if it came first): the bag of every
         # e-stop fault run was refused ("Bool has no header stamp")
+        which = ", ".join(f"{t} ({n})" for t, n in sorted(unstamped.items()))
         stamps = [t for _, t in pairs if t is not None]
         if not stamps:  # nothing to place them by: they would all go out at one instant
-            raise ValueError("--timing stamp: " + ", ".join(
-                f"{t} ({n})" for t, n in sorted(unstamped.items())) + ": message(s) of a type "
-                "without a stamp and no stamped topic selected to place them by; use --timing "
-                "receive, or select a stamped topic too")
+            raise ValueError(f"--timing stamp: {which}: message(s) of a type without a stamp "
+                             "and no stamped topic selected to place them by; use --timing "
+                             "receive, or select a stamped topic too")
         last = stamps[0]
         for i, (bm, t) in enumerate(pairs):
             if t is None:
                 pairs[i] = (bm, last)
             else:
                 last = t
-        print("twip replay: note: --timing stamp: " + ", ".join(
-            f"{t} ({n})" for t, n in sorted(unstamped.items())) + ": message(s) of a type "
-              "without a stamp, placed at the stamp of the message recorded before each",
-              file=sys.stderr)
+        print(f"twip replay: note: --timing stamp: {which}: message(s) of a type without a "
+              "stamp, placed at the stamp of the message recorded before each", file=sys.stderr)
     for t, n in sorted(bad.items()):
         print(f"twip replay: {t}: {n} message(s) cannot be decoded, so they have no stamp for "
               f"--timing stamp (first: {first[t]}); --timing receive republishes them as "

@@ -154,16 +154,11 @@ def _check_quat(key, q, max_roll_deg: float = MAX_ROLL_DEG, max_pitch_deg: float
     if abs(roll) > max_roll_deg:
         raise ContractError(f"{topic(key).name}: orientation rolled {roll:.1f} deg, beyond "
                             f"{max_roll_deg:g} deg (the attitude is pitch and yaw)")
-    pitch = math.degrees(math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x)))))
-    if abs(pitch) > max_pitch_deg:
-        raise ContractError(f"{topic(key).name}: orientation pitched {pitch:.1f} deg, beyond "
-                            f"{max_pitch_deg:g} deg")
-
-
-def _finite_all(key: str, field: str, values) -> None:
-    """Every value of a field the conversion does not return is still finite."""
-    for i, v in enumerate(values):
-        _finite(key, f"{field}[{i}]", v)
+    if max_pitch_deg < 90.0:  # (any pitch is within 90 deg)
+        pitch = math.degrees(quat_to_pitch_yaw(q)[0])
+        if abs(pitch) > max_pitch_deg:
+            raise ContractError(f"{topic(key).name}: orientation pitched {pitch:.1f} deg, "
+                                f"beyond {max_pitch_deg:g} deg")
 
 
 def imu_to_msg(stamp_ns: int, orientation, angular_velocity, linear_acceleration=(0.0, 0.0, 0.0),
@@ -188,8 +183,8 @@ def imu_from_msg(msg: Imu, key: str = "imu", expect_frame: Optional[str] = None,
     q = _vec(key, "orientation", (o.x, o.y, o.z, o.w), 4)
     _check_quat(key, q)
     for cov in ("orientation_covariance", "angular_velocity_covariance",
-                "linear_acceleration_covariance"):
-        _finite_all(key, cov, getattr(msg, cov))
+                "linear_acceleration_covariance"):  # fields not returned: still finite
+        _vec(key, cov, getattr(msg, cov), 9)
     if msg.orientation_covariance[0] == -1.0:  # sensor_msgs/Imu: "no orientation estimate"
         raise ContractError(f"{topic(key).name}: orientation_covariance[0] = -1: the message "
                             "says it has no orientation estimate")
@@ -376,10 +371,11 @@ def odom_from_msg(msg: Odometry, key: str, **kw) -> OdomSample:
     q = _vec(key, "orientation", (o.x, o.y, o.z, o.w), 4)
     _check_quat(key, q)
     pitch, yaw = quat_to_pitch_yaw(q)
-    _finite_all(key, "position.z / twist.linear.y, z / twist.angular.x",
-                (p.z, tw.linear.y, tw.linear.z, tw.angular.x))
-    _finite_all(key, "pose.covariance", msg.pose.covariance)
-    _finite_all(key, "twist.covariance", msg.twist.covariance)
+    # fields not returned: still finite
+    _vec(key, "position.z / twist.linear.y, z / twist.angular.x",
+         (p.z, tw.linear.y, tw.linear.z, tw.angular.x), 4)
+    _vec(key, "pose.covariance", msg.pose.covariance, 36)
+    _vec(key, "twist.covariance", msg.twist.covariance, 36)
     return OdomSample(ns, _bounded(key, "position.x", p.x, ODOM_POSITION_LIMIT_M),
                       _bounded(key, "position.y", p.y, ODOM_POSITION_LIMIT_M), yaw,
                       _bounded(key, "twist.linear.x", tw.linear.x, ODOM_SPEED_LIMIT),
@@ -421,7 +417,7 @@ def intent_to_msg(s: IntentSample, key: str = "intent") -> TwistStamped:
 def intent_from_msg(msg: TwistStamped, key: str = "intent", **kw) -> IntentSample:
     ns = _check_header(key, msg, kw.pop("expect_frame", None), **kw)
     t = msg.twist
-    _finite_all(key, "twist.linear.z / twist.angular.y", (t.linear.z, t.angular.y))
+    _vec(key, "twist.linear.z / twist.angular.y", (t.linear.z, t.angular.y), 2)
     return IntentSample(ns, _bounded(key, "e_p (twist.linear.y)", t.linear.y, INTENT_LIMIT),
                         _bounded(key, "phi_cmd (twist.angular.x)", t.angular.x, INTENT_LIMIT),
                         _bounded(key, "v_ff (twist.linear.x)", t.linear.x, INTENT_LIMIT),

@@ -295,6 +295,7 @@ class ShellNode(Node):
         self.last_error: str = ""
         self._reject_keys: set = set()  # counters reject() counted (each makes /diagnostics WARN)
         self._reject_logged: dict = {}  # counter -> monotonic time of its last log line
+        self._reject_report_at = -math.inf  # monotonic time of the last report reject() sent
         self.missed_deadlines = 0
         self._diag_pub = self.create_publisher(
             contract.topic("diagnostics").msg_class(), contract.topic("diagnostics").name,
@@ -521,8 +522,8 @@ class ShellNode(Node):
             self._reject_logged[counter] = now
             self.get_logger().warning(f"rejected: {reason}")
         # on the wall clock, apart from the stamp schedule (which the outputs drive)
-        if now - self._reject_logged.get("", -math.inf) >= self.p["diagnostics_period"]:
-            self._reject_logged[""] = now
+        if now - self._reject_report_at >= self.p["diagnostics_period"]:
+            self._reject_report_at = now
             self.publish_diagnostics()
 
     # ---------------------------------------------------------------- diagnostics

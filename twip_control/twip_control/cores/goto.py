@@ -40,7 +40,6 @@ from ._util import check_keys, number, sat, wrap_pi
 KEYS = ("distance_gain", "heading_gain", "max_speed_mps", "max_accel_mps2",
         "max_turn_rate_dps", "arrive_radius_m", "heading_gate_deg", "max_turn_accel_dps2",
         "hold_radius_m")
-PHASES = ("approach", "near", "align")
 ALIGN_DWELL_S = 1.0  # within hold_radius_m this long before turning to the goal heading
 REACHED_HEADING_RAD = math.radians(0.2)  # in align, within 2 hold_radius_m and this of the heading
 REACHED_DWELL_S = 2.0  # ... for this long: reached. The robot lags its commands; passing through
@@ -89,11 +88,6 @@ class GotoPlanner:
         self.calm = 0  # samples in a row that met the rest conditions
         self.inside = 0  # samples in a row within hold_radius_m (phase near)
         self.held_yaw = None  # the heading held within hold_radius_m (phase near)
-
-    @property
-    def arrived(self) -> bool:
-        """Within ``arrive_radius_m`` (phase near or align)."""
-        return self.phase != "approach"
 
     def step(self, x, y, yaw, gx, gy, gyaw) -> GotoCommand:
         """Odometry pose + goal -> commands (module docstring: the three phases)."""

@@ -1,8 +1,7 @@
 """safety_supervisor node: the safety stage (grip -> supervisor -> walk limits) once per sample.
 
 Thin shell over twip_control.safety.SafetyStage (docs/safety.md). Inputs of sample k are paired
-by stamp (/imu/data, /joint_states, both /handrail/*/wrench and, with ``pair_intent``,
-/handrail/intent): the stage steps for t_k as soon as all of them are in, so lockstep runs are
+by stamp (/imu/data, /joint_states, both /handrail/*/wrench and /handrail/intent): the stage steps for t_k as soon as all of them are in, so lockstep runs are
 deterministic (/odom's speed, not paired, the newest fresh one, feeds the standstill flag).
 When an input is missing (a dead sensor, a stale or rejected message), the sample is decided
 anyway ``late_periods`` control periods after its stamp (by the stamps of later inputs, or by the
@@ -144,7 +143,7 @@ class SafetySupervisorNode(ShellNode):
             raise ConfigError(f"{NAME}: pair_intent=false: without /handrail/intent the "
                               "supervisor's walk limiter is fed 0, and a protective stop then "
                               "steps the walk command to 0 in one sample; it must be true")
-        self.keys = SENSORS + (("intent",) if self.p["pair_intent"] else ())
+        self.keys = SENSORS + ("intent",)
         # an input that stopped is not waited for again in every sample (skip_absent): the
         # mixer pairs this decision, so a wait here delays every motor command
         self.join = StampJoin(self.keys, skip_absent=True, may_skip=self._may_skip)
@@ -177,7 +176,7 @@ class SafetySupervisorNode(ShellNode):
                            lambda s, key=key: self._input(key, s[0], s[1]), check_age=False)
         self.subscribe("intent", lambda m: fut("intent", cv.intent_from_msg(m)),
                        lambda s: self._input("intent", s.stamp_ns, (s.v_ff, s.yaw_rate_ff)),
-                       required=self.p["pair_intent"], check_age=False)
+                       check_age=False)
         self.subscribe("estop", lambda m: bool(m.data), self._on_estop, check_age=False,
                        required=False)
         # a reader history of 10: each change counts, also a pulse that came while this node
@@ -345,7 +344,7 @@ class SafetySupervisorNode(ShellNode):
         v_ff, w_ff = 0.0, 0.0
         intent = self.latest.get("intent")
         sp = self.stage.supervisor.p
-        if self.p["pair_intent"] and intent is not None and t - intent[0] * NS <= sp.force_max_age:
+        if intent is not None and t - intent[0] * NS <= sp.force_max_age:
             v_ff, w_ff = intent[1]
         odom = self.latest.get("odom")
         speed = (odom[1] if odom is not None and t - odom[0] * NS <= sp.encoder_max_age
